@@ -1,0 +1,27 @@
+# Every target that runs code calls `setup` first, so on a fresh machine one command is enough.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+
+.PHONY: setup test test-slow demo bench lint clean
+
+setup:
+	@VENV=$(VENV) bash scripts/setup.sh
+
+test: setup
+	$(PY) -m pytest -q
+
+test-slow: setup
+	$(PY) -m pytest -q -m slow
+
+demo: setup
+	$(PY) -m stick_data.demo
+
+bench: setup
+	$(PY) bench/run_all.py
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis runs

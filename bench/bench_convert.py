@@ -1,0 +1,148 @@
+"""Converter throughput: ``stick-data convert`` vs a plain single-process converter, same run.
+
+Input: 24 synthetic Stick recordings of 120 frames at 1280x720 (landscape, 256x192 depth with
+confidence), made once and cached. The baseline does what the original Dobb-E converter did,
+minus its overheads: every JPEG decoded at full size and resized, depth decoded and recompressed,
+one process. Both write the same dataset files. Also prints a per-stage profile of one
+recording (single thread) to show where the time goes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import lzfse
+import numpy as np
+
+from stick_data import convert, image, pose, synthetic
+from stick_data import trajectory as layout
+from stick_data.r3d import R3DReader
+from stick_data.video import H264Writer
+
+N_RECORDINGS, N_FRAMES = 24, 120
+
+
+def make_inputs(cache: Path) -> list[Path]:
+    cache.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in range(N_RECORDINGS):
+        p = cache / f"demo{i:02d}.r3d"
+        if not p.exists():
+            synthetic.make_recording(p, N_FRAMES, rgb_size=(1280, 720), seed=100 + i)
+        paths.append(p)
+    return paths
+
+
+def plain_convert(src: Path, out: Path) -> int:
+    """The baseline: full-size decode + resize, per-frame depth decode, recompress, one process."""
+    out.mkdir(parents=True, exist_ok=True)
+    with R3DReader(src) as r:
+        md = r.metadata
+        depth, conf = [], []
+        with H264Writer(out / layout.VIDEO, 256, 256, md.fps) as v:
+            for i in range(len(r)):
+                rgb = cv2.resize(r.read_rgb(i), (256, 256))  # full decode, then resize
+                v.write(rgb)
+                depth.append(r.read_depth(i))
+                conf.append(r.read_confidence(i))
+        (out / layout.DEPTH).write_bytes(lzfse.compress(np.stack(depth).tobytes()))
+        (out / layout.CONFIDENCE).write_bytes(lzfse.compress(np.stack(conf).tobytes()))
+        rel = pose.relative_poses(md.camera_to_world(), md.orientation)
+        (out / layout.LABELS).write_text(layout.labels_to_json(rel, md.gripper))
+        return len(r)
+
+
+def profile_stages(src: Path) -> dict[str, float]:
+    """Milliseconds per frame for each stage of our converter on one recording, one thread."""
+    with R3DReader(src) as r:
+        n = len(r)
+        md = r.metadata
+        t = {}
+        t0 = time.perf_counter()
+        jpgs = [r.read_jpeg_bytes(i) for i in range(n)]
+        depth_bytes = [r.read_depth_bytes(i) for i in range(n)]
+        conf_bytes = [r.read_confidence_bytes(i) for i in range(n)]
+        t["zip member reads"] = time.perf_counter() - t0
+        f = image.reduction_factor(md.width, md.height)
+        t0 = time.perf_counter()
+        decoded = [image.decode_jpeg(b, md.width, md.height, f) for b in jpgs]
+        t["JPEG decode (reduced)"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        frames = [image.resize_to_model(d) for d in decoded]
+        t["resize to 256x256"] = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            with H264Writer(Path(tmp) / "v.mp4", 256, 256, md.fps) as w:
+                for fr in frames:
+                    w.write(fr)
+            t["H.264 encode"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        planes = [r.decode_plane(b, np.float32, "d") for b in depth_bytes]
+        [r.decode_plane(b, np.uint8, "c") for b in conf_bytes]
+        t["depth+conf LZFSE decode (validation)"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        b"".join(b[:-4] for b in depth_bytes) + b"bvx$"
+        t["depth stream concatenation"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        lzfse.compress(np.stack(planes).tobytes())
+        t["(avoided) depth recompression"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        layout.labels_to_json(pose.relative_poses(md.camera_to_world(), md.orientation), md.gripper)
+        t["poses + labels.json"] = time.perf_counter() - t0
+    return {k: v / n * 1000 for k, v in t.items()}
+
+
+def run(workdir: Path) -> dict:
+    paths = make_inputs(workdir / "inputs")
+    frames = N_RECORDINGS * N_FRAMES
+    results = {}
+
+    out = workdir / "plain"
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    for p in paths:
+        plain_convert(p, out / p.stem)
+    results["plain single-process converter"] = frames / (time.perf_counter() - t0)
+
+    for workers in (1, os.cpu_count() or 1):
+        out = workdir / f"ours{workers}"
+        shutil.rmtree(out, ignore_errors=True)
+        opts = convert.ConvertOptions(out=out, task="T", home="H", env="E", gripper_from_metadata=True)
+        t0 = time.perf_counter()
+        res = convert.convert_batch(paths, opts, workers=workers, progress=False)
+        dt = time.perf_counter() - t0
+        assert all(r.status == "converted" for r in res), [r.message for r in res if r.status != "converted"]
+        results[f"stick-data convert, {workers} worker(s)"] = frames / dt
+    return {"fps": results, "profile_ms_per_frame": profile_stages(paths[0]), "frames": frames}
+
+
+def markdown(r: dict) -> str:
+    base = r["fps"]["plain single-process converter"]
+    lines = [
+        "## Converter (`stick-data convert`)",
+        "",
+        f"{N_RECORDINGS} synthetic recordings x {N_FRAMES} frames, 1280x720 JPEG, 256x192 depth + confidence "
+        f"({r['frames']} frames), gripper from metadata. Baseline measured in the same run.",
+        "",
+        "| converter | frames/s | vs plain |",
+        "| --- | ---: | ---: |",
+    ]
+    lines += [f"| {name} | {fps:.0f} | {fps / base:.2f}x |" for name, fps in r["fps"].items()]
+    lines += ["", "Where the time goes (one recording, one thread, ms per frame):", "",
+              "| stage | ms/frame |", "| --- | ---: |"]  # fmt: skip
+    lines += [f"| {k} | {v:.2f} |" for k, v in r["profile_ms_per_frame"].items()]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    work = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.gettempdir()) / "stick_data_bench"
+    result = run(work)
+    print(markdown(result))
+    print(json.dumps(result))

@@ -1,0 +1,1 @@
+"""Stage placeholder: see the open issue for hpr_pretrain; nothing is implemented here yet."""

@@ -1,0 +1,1 @@
+"""Stage placeholder: see the open issue for policy; nothing is implemented here yet."""

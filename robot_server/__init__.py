@@ -1,0 +1,1 @@
+"""Stage placeholder: see the open issue for robot_server; nothing is implemented here yet."""

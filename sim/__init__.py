@@ -1,0 +1,1 @@
+"""Stage placeholder: see the open issue for sim; nothing is implemented here yet."""
