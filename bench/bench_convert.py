@@ -59,7 +59,13 @@ def plain_convert(src: Path, out: Path) -> int:
         return len(r)
 
 
-def profile_stages(src: Path) -> dict[str, float]:
+def untrained_labeler(path: Path) -> Path:
+    from stick_data.gripper.model import GripperNet, TrainingInfo, save_checkpoint
+
+    return save_checkpoint(path, GripperNet(), TrainingInfo(0.0, 0.0, 0, 0, 0, 0))
+
+
+def profile_stages(src: Path, labeler_path: Path) -> dict[str, float]:
     """Milliseconds per frame for each stage of our converter on one recording, one thread."""
     with R3DReader(src) as r:
         n = len(r)
@@ -93,6 +99,12 @@ def profile_stages(src: Path) -> dict[str, float]:
         t0 = time.perf_counter()
         lzfse.compress(np.stack(planes).tobytes())
         t["(avoided) depth recompression"] = time.perf_counter() - t0
+        from stick_data.gripper import GripperLabeler
+
+        labeler = GripperLabeler.load(labeler_path)
+        t0 = time.perf_counter()
+        labeler.predict(np.stack(frames))
+        t["gripper labeler (when used)"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         layout.labels_to_json(pose.relative_poses(md.camera_to_world(), md.orientation), md.gripper)
         t["poses + labels.json"] = time.perf_counter() - t0
@@ -111,16 +123,21 @@ def run(workdir: Path) -> dict:
         plain_convert(p, out / p.stem)
     results["plain single-process converter"] = frames / (time.perf_counter() - t0)
 
-    for workers in (1, os.cpu_count() or 1):
-        out = workdir / f"ours{workers}"
+    cores = os.cpu_count() or 1
+    model = untrained_labeler(workdir / "labeler.pt")  # same cost as a trained one
+    variants = [(f"stick-data convert, {w} worker(s), gripper from metadata", w, None) for w in (1, cores)]
+    variants.append((f"stick-data convert, {cores} worker(s), gripper model", cores, model))
+    for name, workers, gripper_model in variants:
+        out = workdir / "ours"
         shutil.rmtree(out, ignore_errors=True)
-        opts = convert.ConvertOptions(out=out, task="T", home="H", env="E", gripper_from_metadata=True)
+        opts = convert.ConvertOptions(out=out, task="T", home="H", env="E", gripper_model=gripper_model,
+                                      gripper_from_metadata=gripper_model is None)  # fmt: skip
         t0 = time.perf_counter()
         res = convert.convert_batch(paths, opts, workers=workers, progress=False)
         dt = time.perf_counter() - t0
         assert all(r.status == "converted" for r in res), [r.message for r in res if r.status != "converted"]
-        results[f"stick-data convert, {workers} worker(s)"] = frames / dt
-    return {"fps": results, "profile_ms_per_frame": profile_stages(paths[0]), "frames": frames}
+        results[name] = frames / dt
+    return {"fps": results, "profile_ms_per_frame": profile_stages(paths[0], model), "frames": frames}
 
 
 def markdown(r: dict) -> str:
@@ -129,7 +146,7 @@ def markdown(r: dict) -> str:
         "## Converter (`stick-data convert`)",
         "",
         f"{N_RECORDINGS} synthetic recordings x {N_FRAMES} frames, 1280x720 JPEG, 256x192 depth + confidence "
-        f"({r['frames']} frames), gripper from metadata. Baseline measured in the same run.",
+        f"({r['frames']} frames). Baseline measured in the same run; times include process start-up.",
         "",
         "| converter | frames/s | vs plain |",
         "| --- | ---: | ---: |",

@@ -261,3 +261,32 @@ def test_training_is_reproducible(tmp_path):
     assert a.info == b.info
     for (ka, va), (kb, vb) in zip(a.model.state_dict().items(), b.model.state_dict().items(), strict=True):
         assert ka == kb and torch.equal(va, vb)
+
+
+# ---------------------------------------------------------------- through the converter
+
+
+def test_converter_labels_frames_with_the_model(checkpoint, heldout, recordings, tmp_path):
+    """`stick-data convert --gripper-model`: predictions (median-filtered) land in labels.json,
+    also from pool workers (two recordings, two processes)."""
+    from stick_data.convert import ConvertOptions, convert_batch
+
+    opts = ConvertOptions(out=tmp_path / "out", task="T", home="H", env="E", gripper_model=checkpoint)
+    results = convert_batch([heldout.path, recordings[0].path], opts, workers=2, progress=False)
+    assert [r.status for r in results] == ["converted", "converted"], [r.message for r in results]
+    t = trajectory.Trajectory(results[0].output)
+    _, gripper = t.labels()
+    assert np.mean((gripper - heldout.gripper) ** 2) < 0.01
+    assert np.corrcoef(gripper, heldout.gripper)[0, 1] > 0.95
+    assert t.conversion_info()["gripper_source"] == f"model:{checkpoint}"
+
+
+def test_convert_cli_rejects_a_bad_model_before_the_batch(heldout, tmp_path, capsys):
+    from stick_data.cli import main
+
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    code = main(["convert", str(heldout.path), "--out", str(tmp_path / "out"), "--task", "T", "--home", "H",
+                 "--env", "E", "--gripper-model", str(bad), "--quiet"])  # fmt: skip
+    assert code == 2 and str(bad) in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
