@@ -22,7 +22,7 @@ from tqdm import tqdm
 from . import pose
 from . import trajectory as layout
 from .r3d import FrameError, R3DError, R3DMetadata, R3DReader
-from .video import VideoInfo, probe_video, read_video
+from .video import VideoInfo, iter_video, probe_video
 
 QUAT_TOLERANCE = 1e-3  # |norm - 1| allowed for label quaternions (writers round differently)
 IDENTITY_TOLERANCE = 1e-6  # frame 0 must be the identity pose up to this
@@ -276,7 +276,7 @@ def check_video(path: Path, quick: bool = False) -> tuple[int | None, list[str]]
     if quick or info.frames == 0:
         return info.frames, problems
     try:
-        decoded = len(read_video(path))
+        decoded = sum(1 for _ in iter_video(path))
     except Exception as e:
         return info.frames, problems + [f"{path.name}: decoding failed ({_describe(e)})"]
     if decoded != info.frames:

@@ -79,9 +79,12 @@ class R3DMetadata:
 
     @property
     def duration(self) -> float:
-        if self.timestamps is not None and len(self.timestamps) > 1:
-            return float(self.timestamps[-1] - self.timestamps[0])
-        return self.num_frames / self.fps
+        """Seconds covered by the frames: N / fps, or the timestamp span scaled to N frame
+        intervals when the app wrote timestamps (the two agree for an even frame rate)."""
+        n = self.num_frames
+        if self.timestamps is not None and n > 1:
+            return float(self.timestamps[-1] - self.timestamps[0]) * n / (n - 1)
+        return n / self.fps
 
     @property
     def landscape_intrinsics(self) -> np.ndarray:

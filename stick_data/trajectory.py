@@ -58,7 +58,10 @@ def parse_labels(text: str | bytes, source: str = LABELS) -> tuple[np.ndarray, n
         raise ValueError(f"{source}: malformed entry ({e})") from None
     if xyz.shape != (n, 3) or quats.shape != (n, 4) or gripper.shape != (n,):
         raise ValueError(f"{source}: wrong field sizes")
-    return pose.xyz_quat_to_matrix(xyz, quats), gripper
+    try:
+        return pose.xyz_quat_to_matrix(xyz, quats), gripper
+    except ValueError as e:  # zero or non-finite quaternion
+        raise ValueError(f"{source}: {e}") from None
 
 
 # ---------------------------------------------------------------- stacked planes
@@ -138,9 +141,10 @@ class Trajectory:
     def conversion_info(self) -> dict:
         """What the converter recorded in ``completed.txt`` (empty for other writers)."""
         try:
-            return json.loads((self.folder / COMPLETED).read_text())
+            info = json.loads((self.folder / COMPLETED).read_text())
         except (OSError, ValueError):
             return {}
+        return info if isinstance(info, dict) else {}
 
 
 def find_trajectories(root: str | os.PathLike, include_incomplete: bool = False) -> list[Trajectory]:

@@ -8,6 +8,7 @@ the training loaders.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -78,12 +79,18 @@ def probe_video(path: str | os.PathLike) -> VideoInfo:
         )
 
 
-def read_video(path: str | os.PathLike) -> np.ndarray:
-    """Decode every frame sequentially: ``(N, H, W, 3)`` RGB uint8."""
+def iter_video(path: str | os.PathLike) -> Iterator[np.ndarray]:
+    """Decode frames one by one (sequential decoding is fast; memory stays at one frame)."""
     with av.open(str(path)) as c:
         s = c.streams.video[0]
         s.thread_type = "AUTO"
-        frames = [f.to_ndarray(format="rgb24") for f in c.decode(s)]
+        for f in c.decode(s):
+            yield f.to_ndarray(format="rgb24")
+
+
+def read_video(path: str | os.PathLike) -> np.ndarray:
+    """Decode every frame sequentially: ``(N, H, W, 3)`` RGB uint8."""
+    frames = list(iter_video(path))
     if not frames:
         raise ValueError(f"{path}: video has no frames")
     return np.stack(frames)

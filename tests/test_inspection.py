@@ -69,7 +69,7 @@ def test_inspect_r3d_matches_ground_truth(dataset, capsys, name):
     assert got["frames"] == n
     assert got["orientation"] == rec.orientation
     assert got["fps"] == FPS
-    assert got["duration_s"] == pytest.approx((n - 1) / FPS)  # span of the written timestamps i / fps
+    assert got["duration_s"] == pytest.approx(n / FPS)  # N frames at FPS
     assert got["path_length_m"] == pytest.approx(independent_path_length(rec.camera_to_world), abs=1e-9)
     stored = [640, 360] if rec.orientation == "landscape" else [360, 640]
     assert got["rgb_stored"] == stored and got["rgb_landscape"] == [640, 360]
@@ -90,7 +90,7 @@ def test_inspect_folder_matches_ground_truth(dataset, capsys, name):
     assert got["kind"] == "trajectory"
     assert got["frames"] == n
     assert got["orientation"] == rec.orientation
-    assert got["duration_s"] == pytest.approx((n - 1) / FPS)
+    assert got["duration_s"] == pytest.approx(n / FPS)
     assert got["path_length_m"] == pytest.approx(independent_path_length(rec.camera_to_world), abs=1e-9)
     assert got["video"] == {"frames": n, "width": 256, "height": 256, "fps": FPS, "codec": "h264"}
     assert got["conversion"]["frames"] == n

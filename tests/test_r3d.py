@@ -32,7 +32,7 @@ def test_round_trip(tmp_path, orientation, depth_size):
         assert md.orientation == orientation and len(r) == 10
         assert md.rgb_size == (640, 360)
         assert md.depth_shape == (depth_size[1], depth_size[0])
-        assert md.fps == 30.0 and md.duration == pytest.approx(9 / 30)
+        assert md.fps == 30.0 and md.duration == pytest.approx(10 / 30)
         np.testing.assert_allclose(md.camera_to_world(), rec.camera_to_world, atol=1e-12)
         np.testing.assert_allclose(md.gripper, rec.gripper)
         for i in range(10):
