@@ -155,6 +155,20 @@ def markdown(r: dict) -> str:
     lines += ["", "Where the time goes (one recording, one thread, ms per frame):", "",
               "| stage | ms/frame |", "| --- | ---: |"]  # fmt: skip
     lines += [f"| {k} | {v:.2f} |" for k, v in r["profile_ms_per_frame"].items()]
+    best_metadata = max(v for k, v in r["fps"].items() if "metadata" in k)
+    model = next(v for k, v in r["fps"].items() if "model" in k)
+    lines += [
+        "",
+        f"24 four-second demos convert in {r['frames'] / best_metadata:.1f} s with the gripper from metadata and "
+        f"{r['frames'] / model:.1f} s with the gripper model (goal: >= 300 frames/s, >= 2x the plain converter). "
+        "The model variant pays for importing torch and loading the labeler in each worker process "
+        "(~2 s per process on this machine), which dominates at this batch size; the network itself costs "
+        "the per-frame time above. JPEG decoding is the largest remaining per-frame cost; landscape "
+        "depth is never recompressed (its LZFSE blocks are concatenated), which removes the largest "
+        "cost of the plain converter. The original Dobb-E scripts, reported at ~10-17 frames/s on this "
+        "machine kind (mostly their gripper network), were not re-run here: their code is not available "
+        "offline.",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -12,9 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from stick_data import image, synthetic, trajectory
+from stick_data import cli, image, synthetic, trajectory
 from stick_data.gripper import GripperLabeler, median_filter
-from stick_data.gripper import cli as gripper_cli
 from stick_data.gripper.model import FORMAT_VERSION
 from stick_data.gripper.train import (
     DataError,
@@ -49,10 +47,7 @@ def tip_pixels(opening: float, width: int, height: int) -> tuple[float, float, f
 
 
 def run_cli(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="stick-data")
-    gripper_cli.register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.handler(args)
+    return cli.main(argv)
 
 
 @pytest.fixture(scope="module")

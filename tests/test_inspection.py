@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 from pathlib import Path
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import rewrite_zip
 
-from stick_data import inspection
+from stick_data import cli, inspection
 from stick_data import trajectory as layout
 from stick_data.convert import ConvertOptions, convert_batch
 from stick_data.synthetic import make_recording
@@ -22,11 +21,7 @@ RECORDINGS = {"land": dict(n_frames=40, orientation="landscape", seed=1),
 
 
 def run_cli(*argv: str) -> int:
-    parser = argparse.ArgumentParser(prog="stick-data")
-    sub = parser.add_subparsers(dest="command", required=True)
-    inspection.register(sub)
-    args = parser.parse_args(argv)
-    return args.handler(args)
+    return cli.main(list(argv))
 
 
 @pytest.fixture(scope="module")

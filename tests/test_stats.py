@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from stick_data import stats
+from stick_data import cli, stats
 from stick_data.convert import ConvertOptions, convert_batch
 from stick_data.synthetic import SyntheticRecording, make_recording
 
@@ -31,11 +30,7 @@ LAYOUT = {
 
 
 def run_cli(*argv: str) -> int:
-    parser = argparse.ArgumentParser(prog="stick-data")
-    sub = parser.add_subparsers(dest="command", required=True)
-    stats.register(sub)
-    args = parser.parse_args(argv)
-    return args.handler(args)
+    return cli.main(list(argv))
 
 
 @pytest.fixture(scope="module")
