@@ -193,3 +193,23 @@ def path_length(t: np.ndarray) -> float:
     """Total distance travelled by the translation part of a pose sequence, metres."""
     xyz = np.asarray(t, dtype=np.float64)[:, :3, 3]
     return float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum()) if len(xyz) > 1 else 0.0
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
+    """Spherical interpolation between ``[x, y, z, w]`` quaternions along the shorter arc."""
+    q0, q1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
+    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
+    dot = float(q0 @ q1)
+    if dot < 0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:  # nearly parallel: linear is exact enough and stable
+        q = q0 + t * (q1 - q0)
+        return q / np.linalg.norm(q)
+    theta = np.arccos(dot)
+    return (np.sin((1 - t) * theta) * q0 + np.sin(t * theta) * q1) / np.sin(theta)
+
+
+def interpolate_pose(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
+    """Pose between 4x4 transforms ``a`` (t=0) and ``b`` (t=1): linear translation, slerp rotation."""
+    q = slerp(matrix_to_quat(a[:3, :3]), matrix_to_quat(b[:3, :3]), t)
+    return make_transform(quat_to_matrix(q), (1 - t) * a[:3, 3] + t * b[:3, 3])

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+import sim  # noqa: F401  first: chooses MuJoCo's offscreen GL backend before any test imports mujoco
 from stick_data import synthetic
 from stick_data.convert import ConvertOptions
 

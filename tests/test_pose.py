@@ -96,3 +96,17 @@ def test_axis_change_rejects_unknown_orientation():
 def test_path_length():
     t = pose.make_transform(np.eye(3), np.array([[0, 0, 0], [3, 4, 0], [3, 4, 1]], float))
     assert pose.path_length(t) == pytest.approx(6.0)
+
+
+def test_slerp_and_pose_interpolation_match_scipy():
+    from scipy.spatial.transform import Slerp
+
+    r = Rotation.random(2, random_state=7)
+    ts = np.linspace(0, 1, 11)
+    ref = Slerp([0, 1], r)(ts).as_matrix()
+    a = pose.make_transform(r[0].as_matrix(), [0, 0, 0])
+    b = pose.make_transform(r[1].as_matrix(), [1, 2, 3])
+    for t, m in zip(ts, ref, strict=True):
+        p = pose.interpolate_pose(a, b, t)
+        np.testing.assert_allclose(p[:3, :3], m, atol=1e-9)
+        np.testing.assert_allclose(p[:3, 3], t * np.array([1, 2, 3]), atol=1e-12)

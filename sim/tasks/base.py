@@ -1,0 +1,114 @@
+"""What every simulated task provides: a randomized fixture, a success predicate on physical
+state, a scripted Stick expert, and the start poses for demonstrations.
+
+Poses of the Stick are poses of its wrist frame W (the frame of the Stretch's
+``link_wrist_roll``): z points from the wrist toward the fingertips, the fingers open along x,
+and the iPhone camera sits at ``hardware.DOBBE_MOUNT`` in W, exactly as on the robot.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+
+from stick_data import pose
+
+from ..scene import MJCFParts, add_room
+
+FINGERTIP_REACH = 0.235  # metres from W's origin to the middle of the fingertip pads (as on the SG3)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Move the Stick to ``pose`` (4x4 world pose of W) with the gripper at ``gripper`` (1 open)
+    over ``duration`` seconds (minimum-jerk in time)."""
+
+    pose: np.ndarray
+    gripper: float
+    duration: float
+
+
+def facing_pose(target: np.ndarray, toward: np.ndarray, reach: float = FINGERTIP_REACH) -> np.ndarray:
+    """W pose that puts the fingertip centre at ``target`` pointing along ``toward`` (horizontal),
+    fingers opening vertically (W's x is world up), so they close around horizontal bars."""
+    z = np.asarray(toward, dtype=float)
+    z = z / np.linalg.norm(z)
+    x = np.array([0.0, 0.0, 1.0])
+    x = x - (x @ z) * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    r = np.stack([x, y, z], axis=1)
+    return pose.make_transform(r, np.asarray(target, dtype=float) - reach * z)
+
+
+def offset(p: np.ndarray, world_delta) -> np.ndarray:
+    out = p.copy()
+    out[:3, 3] += np.asarray(world_delta, dtype=float)
+    return out
+
+
+class Task(abc.ABC):
+    """One seeded instance of a task family; ``seed`` fixes fixture pose, colours and lighting."""
+
+    name: ClassVar[str]
+    description: ClassVar[str]
+
+    def __init__(self, seed: int = 0, shadows: bool = True):
+        self.seed = seed
+        self.shadows = shadows
+        self.rng = np.random.default_rng(seed)
+        self.sample(self.rng)
+
+    # ---- to implement
+    @abc.abstractmethod
+    def sample(self, rng: np.random.Generator) -> None:
+        """Draw the fixture pose and appearance."""
+
+    @abc.abstractmethod
+    def add_fixture(self, parts: MJCFParts) -> None:
+        """Add the fixture's assets and bodies."""
+
+    @abc.abstractmethod
+    def grasp_pose(self) -> np.ndarray:
+        """World W pose at which the closed fingers hold (or touch) the fixture's handle."""
+
+    @abc.abstractmethod
+    def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
+        """The scripted demonstration from a start pose."""
+
+    @abc.abstractmethod
+    def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        """Whether the task is done, judged on physical state only."""
+
+    # ---- shared
+    @property
+    def approach_direction(self) -> np.ndarray:
+        """Unit horizontal vector from the user toward the fixture."""
+        return self.grasp_pose()[:3, 2]
+
+    def parts(self) -> MJCFParts:
+        parts = MJCFParts()
+        add_room(parts, np.random.default_rng(self.seed + 7919), shadows=self.shadows)
+        self.add_fixture(parts)
+        return parts
+
+    def stick_starts(self, grid: tuple[int, int] = (5, 5), distance: float = 0.35,
+                     width: float = 0.24, height: float = 0.16) -> list[np.ndarray]:  # fmt: skip
+        """Demo start poses on a lateral x vertical grid at ``distance`` in front of the grasp
+        point, row by row (the paper's 5x5 grid of starts)."""
+        g = self.grasp_pose()
+        z = g[:3, 2]
+        lateral = np.cross(np.array([0.0, 0.0, 1.0]), z)
+        starts = []
+        for v in np.linspace(-height / 2, height / 2, grid[1]):
+            for u in np.linspace(-width / 2, width / 2, grid[0]):
+                starts.append(offset(g, -distance * z + u * lateral + np.array([0.0, 0.0, v])))
+        return starts
+
+
+def jitter(p: np.ndarray, rng: np.random.Generator, metres: float = 0.004) -> np.ndarray:
+    return offset(p, rng.uniform(-metres, metres, 3))

@@ -1,0 +1,85 @@
+"""Drawer opening: pull a sliding drawer out by its bar handle (success: opened >= 10 cm)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ..scene import MJCFParts, rgba, vec
+from .base import Segment, Task, facing_pose, jitter, offset
+
+OPEN_SUCCESS = 0.10  # metres
+
+
+class DrawerOpen(Task):
+    name = "drawer_open"
+    description = "pull a drawer open by its handle (>= 10 cm)"
+
+    def sample(self, rng: np.random.Generator) -> None:
+        self.origin = np.array([rng.uniform(-0.3, 0.3), rng.uniform(0.9, 1.1), 0.0])  # front-centre at floor
+        self.yaw = rng.uniform(-0.25, 0.25)
+        self.height = rng.uniform(0.55, 0.85)  # cabinet height; the drawer is its top slot
+        self.body_rgb = rng.uniform(0.2, 0.9, 3)
+        self.front_rgb = rng.uniform(0.2, 0.9, 3)
+        self.handle_rgb = rng.uniform(0.05, 0.35, 3)
+        self.initial_open = 0.0
+
+    # cabinet frame: x lateral, y into the cabinet (front face at y = 0), z up
+    def _world(self, p) -> np.ndarray:
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        return self.origin + np.array([c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]])
+
+    @property
+    def _handle_local(self) -> np.ndarray:
+        return np.array([0.0, -0.045, self.height - 0.09])
+
+    def add_fixture(self, parts: MJCFParts) -> None:
+        w, d, h = 0.25, 0.22, self.height  # half width, half depth, height
+        quat = f"{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}"
+        hz = self.height - 0.09
+        parts.assets += [
+            f'    <material name="cabinet_mat" rgba="{rgba(self.body_rgb)}"/>',
+            f'    <material name="drawer_mat" rgba="{rgba(self.front_rgb)}"/>',
+            f'    <material name="handle_mat" rgba="{rgba(self.handle_rgb)}" specular="0.6"/>',
+        ]
+        parts.worldbody.append(f"""    <body name="cabinet" pos="{vec(self.origin)}" quat="{quat}">
+      <geom type="box" pos="0 {d} {h - 0.01}" size="{w} {d} 0.01" material="cabinet_mat"/>
+      <geom type="box" pos="0 {d} {(h - 0.19) / 2}" size="{w} {d} {(h - 0.19) / 2}" material="cabinet_mat"/>
+      <geom type="box" pos="{-w + 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
+      <geom type="box" pos="{w - 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
+      <geom type="box" pos="0 {2 * d - 0.01} {h / 2}" size="{w} 0.01 {h / 2}" material="cabinet_mat"/>
+      <body name="drawer" pos="0 0 {hz}">
+        <joint name="drawer_slide" type="slide" axis="0 -1 0" range="0 0.35" damping="8" frictionloss="1.5"/>
+        <geom name="drawer_front" type="box" pos="0 0.01 0" size="{w - 0.025} 0.01 0.065" material="drawer_mat"/>
+        <geom type="box" pos="0 {d} -0.07" size="{w - 0.03} {d - 0.02} 0.005" material="drawer_mat" mass="0.5"/>
+        <geom type="box" pos="{-w + 0.035} {d} -0.02" size="0.005 {d - 0.02} 0.05" material="drawer_mat"/>
+        <geom type="box" pos="{w - 0.035} {d} -0.02" size="0.005 {d - 0.02} 0.05" material="drawer_mat"/>
+        <geom type="box" pos="0 {2 * d - 0.03} -0.02" size="{w - 0.03} 0.005 0.05" material="drawer_mat"/>
+        <geom name="handle" type="capsule" fromto="-0.07 -0.045 0 0.07 -0.045 0" size="0.009" material="handle_mat" friction="1.5"/>
+        <geom type="cylinder" fromto="-0.06 -0.045 0 -0.06 0 0" size="0.006" material="handle_mat"/>
+        <geom type="cylinder" fromto="0.06 -0.045 0 0.06 0 0" size="0.006" material="handle_mat"/>
+      </body>
+    </body>""")
+
+    def grasp_pose(self) -> np.ndarray:
+        toward = self._world(np.array([0.0, 1.0, 0.0])) - self._world(np.zeros(3))
+        return facing_pose(self._world(self._handle_local), toward)
+
+    def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
+        g = jitter(self.grasp_pose(), rng, 0.003)
+        z = g[:3, 2]
+        speed = rng.uniform(0.9, 1.1)
+        return [
+            Segment(jitter(offset(g, -0.10 * z), rng), 1.0, 1.2 * speed),
+            Segment(g, 1.0, 0.6 * speed),
+            Segment(g, 0.0, 0.4),
+            Segment(offset(g, -0.20 * z), 0.0, 1.3 * speed),
+            Segment(offset(g, -0.20 * z), 1.0, 0.3),
+            Segment(offset(g, -0.26 * z), 1.0, 0.4),
+        ]
+
+    def opening(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        return float(data.qpos[model.joint("drawer_slide").qposadr[0]])
+
+    def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        return self.opening(model, data) >= OPEN_SUCCESS
