@@ -122,6 +122,7 @@ class StickSim:
         self.set_gripper(1.0)
         for i in self._finger_q:
             self.data.qpos[i] = FINGER_TRAVEL
+        task.initialize(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
         self.rgb_size, self.depth_size = rgb_size, depth_size
         self.camera = RGBDCamera(self.model, "iphone", rgb_size, depth_size, shadows=task.shadows) if render else None

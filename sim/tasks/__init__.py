@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from .base import Segment, Task
-from .drawer import DrawerOpen
+from .door import DoorOpen
+from .drawer import DrawerClose, DrawerOpen
+from .switch import SwitchPress
 
 _REGISTRY: dict[str, type[Task]] = {}
 
@@ -15,7 +17,7 @@ def register(cls: type[Task]) -> type[Task]:
     return cls
 
 
-for _cls in (DrawerOpen,):
+for _cls in (DrawerOpen, DrawerClose, DoorOpen, SwitchPress):
     register(_cls)
 
 

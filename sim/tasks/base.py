@@ -32,15 +32,19 @@ class Segment:
     duration: float
 
 
-def facing_pose(target: np.ndarray, toward: np.ndarray, reach: float = FINGERTIP_REACH) -> np.ndarray:
-    """W pose that puts the fingertip centre at ``target`` pointing along ``toward`` (horizontal),
-    fingers opening vertically (W's x is world up), so they close around horizontal bars."""
+def facing_pose(
+    target: np.ndarray, toward: np.ndarray, reach: float = FINGERTIP_REACH, roll: float = 0.0
+) -> np.ndarray:
+    """W pose that puts the fingertip centre at ``target`` pointing along ``toward`` (horizontal).
+    With ``roll`` 0 the fingers open vertically (W's x is world up) and close around horizontal
+    bars; ``roll`` = pi/2 turns them to close around vertical bars or the sides of an object."""
     z = np.asarray(toward, dtype=float)
     z = z / np.linalg.norm(z)
     x = np.array([0.0, 0.0, 1.0])
     x = x - (x @ z) * z
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
+    x, y = np.cos(roll) * x + np.sin(roll) * y, -np.sin(roll) * x + np.cos(roll) * y
     r = np.stack([x, y, z], axis=1)
     return pose.make_transform(r, np.asarray(target, dtype=float) - reach * z)
 
@@ -83,6 +87,10 @@ class Task(abc.ABC):
     @abc.abstractmethod
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         """Whether the task is done, judged on physical state only."""
+
+    def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Set the fixture's initial state (e.g. a drawer already open); default: as built."""
+        return None
 
     # ---- shared
     @property

@@ -22,7 +22,7 @@ class DrawerOpen(Task):
         self.body_rgb = rng.uniform(0.2, 0.9, 3)
         self.front_rgb = rng.uniform(0.2, 0.9, 3)
         self.handle_rgb = rng.uniform(0.05, 0.35, 3)
-        self.initial_open = 0.0
+        self.initial_open = 0.0  # metres; DrawerClose starts open
 
     # cabinet frame: x lateral, y into the cabinet (front face at y = 0), z up
     def _world(self, p) -> np.ndarray:
@@ -62,8 +62,11 @@ class DrawerOpen(Task):
     </body>""")
 
     def grasp_pose(self) -> np.ndarray:
-        toward = self._world(np.array([0.0, 1.0, 0.0])) - self._world(np.zeros(3))
-        return facing_pose(self._world(self._handle_local), toward)
+        return facing_pose(self._world(self._handle_local - [0.0, self.initial_open, 0.0]), self._inward)
+
+    @property
+    def _inward(self) -> np.ndarray:
+        return self._world(np.array([0.0, 1.0, 0.0])) - self._world(np.zeros(3))
 
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
         g = jitter(self.grasp_pose(), rng, 0.003)
@@ -83,3 +86,34 @@ class DrawerOpen(Task):
 
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         return self.opening(model, data) >= OPEN_SUCCESS
+
+
+CLOSED_SUCCESS = 0.03  # metres still open at most
+
+
+class DrawerClose(DrawerOpen):
+    name = "drawer_close"
+    description = "push an open drawer shut (<= 3 cm left open)"
+
+    def sample(self, rng: np.random.Generator) -> None:
+        super().sample(rng)
+        self.initial_open = rng.uniform(0.18, 0.26)
+
+    def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        data.qpos[model.joint("drawer_slide").qposadr[0]] = self.initial_open
+
+    def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
+        # Closed fingers push the drawer front just below the handle, then back off.
+        g = jitter(offset(self.grasp_pose(), [0.0, 0.0, -0.035]), rng, 0.003)
+        z = g[:3, 2]
+        push = self.initial_open + 0.01
+        speed = rng.uniform(0.9, 1.1)
+        return [
+            Segment(jitter(offset(g, -0.10 * z), rng), 0.0, 1.2 * speed),
+            Segment(offset(g, 0.01 * z), 0.0, 0.6 * speed),
+            Segment(offset(g, (0.01 + push) * z), 0.0, 1.3 * speed),
+            Segment(offset(g, (push - 0.08) * z), 0.0, 0.6),
+        ]
+
+    def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        return self.opening(model, data) <= CLOSED_SUCCESS

@@ -1,0 +1,78 @@
+"""Light switch: press the top of a rocker switch to turn it on (success: the rocker flipped)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from stick_data import pose
+
+from ..scene import MJCFParts, rgba, vec
+from .base import Segment, Task, facing_pose, jitter, offset
+
+OFF, ON = 0.25, -0.25  # rocker angles (radians); positive: the top half sticks out
+ON_SUCCESS = -0.15
+HINGE_Y = -0.022  # rocker hinge in front of the wall panel's face (y = 0)
+PAD_HALF = 0.007  # half thickness of the fingertip pads along the pointing direction
+
+
+class SwitchPress(Task):
+    name = "switch_press"
+    description = "press a rocker light switch on"
+
+    def sample(self, rng: np.random.Generator) -> None:
+        self.origin = np.array([rng.uniform(-0.3, 0.3), rng.uniform(0.9, 1.1), 0.0])
+        self.yaw = rng.uniform(-0.25, 0.25)
+        self.height = rng.uniform(0.9, 1.15)
+        self.panel_rgb, self.plate_rgb = rng.uniform(0.3, 0.9, 3), rng.uniform(0.6, 1.0, 3)
+        self.rocker_rgb = rng.uniform(0.4, 1.0, 3)
+
+    def _world(self, p) -> np.ndarray:
+        return self.origin + pose.rotvec_to_matrix(np.array([0.0, 0.0, self.yaw])) @ np.asarray(p, dtype=float)
+
+    def add_fixture(self, parts: MJCFParts) -> None:
+        h = self.height
+        quat = f"{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}"
+        parts.assets += [
+            f'    <material name="panel_mat" rgba="{rgba(self.panel_rgb)}"/>',
+            f'    <material name="plate_mat" rgba="{rgba(self.plate_rgb)}"/>',
+            f'    <material name="rocker_mat" rgba="{rgba(self.rocker_rgb)}"/>',
+        ]
+        parts.worldbody.append(f"""    <body name="switch_panel" pos="{vec(self.origin)}" quat="{quat}">
+      <geom type="box" pos="0 0.05 0.65" size="0.25 0.05 0.65" material="panel_mat"/>
+      <geom name="switch_plate" type="box" pos="0 -0.003 {h}" size="0.045 0.003 0.065" material="plate_mat"/>
+      <body name="rocker" pos="0 {HINGE_Y} {h}">
+        <joint name="rocker_hinge" type="hinge" axis="1 0 0" range="{ON} {OFF}" frictionloss="0.08" damping="0.05" armature="0.001" margin="0.01"/>
+        <geom name="rocker" type="box" size="0.022 0.006 0.032" material="rocker_mat" friction="1.0"/>
+      </body>
+    </body>""")
+
+    def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        data.qpos[model.joint("rocker_hinge").qposadr[0]] = OFF
+
+    def _inward(self) -> np.ndarray:
+        return self._world(np.array([0.0, 1.0, 0.0])) - self._world(np.zeros(3))
+
+    def grasp_pose(self) -> np.ndarray:
+        """Closed fingertips touching the rocker's upper half where it ends up when on."""
+        front_on = HINGE_Y - 0.006 * np.cos(ON) - 0.02 * np.sin(ON)
+        target = np.array([0.0, front_on - PAD_HALF + 0.006, self.height + 0.02])
+        return facing_pose(self._world(target), self._inward())
+
+    def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
+        g = jitter(self.grasp_pose(), rng, 0.002)
+        z = g[:3, 2]
+        speed = rng.uniform(0.9, 1.1)
+        return [
+            Segment(start, 0.0, 0.4),  # close the fingers into a pointer
+            Segment(jitter(offset(g, -0.08 * z), rng), 0.0, 1.2 * speed),
+            Segment(g, 0.0, 0.7 * speed),
+            Segment(g, 0.0, 0.2),
+            Segment(offset(g, -0.10 * z), 0.0, 0.7 * speed),
+        ]
+
+    def angle(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        return float(data.qpos[model.joint("rocker_hinge").qposadr[0]])
+
+    def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        return self.angle(model, data) <= ON_SUCCESS
