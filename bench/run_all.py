@@ -19,6 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import bench_convert  # noqa: E402
+import bench_sim  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -43,7 +44,10 @@ def machine() -> str:
 
 def main() -> int:
     work = Path(tempfile.gettempdir()) / "dobbe_bench"
-    sections = [bench_convert.markdown(bench_convert.run(work / "convert"))]
+    sections = [
+        bench_convert.markdown(bench_convert.run(work / "convert")),
+        bench_sim.markdown(bench_sim.run(work / "sim")),
+    ]
     text = "# Benchmarks\n\nWritten by `make bench`; numbers from one run on this machine:\n\n" + machine()
     text += "\n\n" + "\n".join(sections)
     (ROOT / "docs" / "benchmarks.md").write_text(text)

@@ -11,9 +11,9 @@ cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
 PYTHON=${PYTHON:-python3}
 TORCH_SPEC=${TORCH_SPEC:-torch==2.13.0}
-# Debian packages the code needs at run time (space separated). Empty today: PyAV, OpenCV and
-# lzfse ship their native libraries in their wheels.
-APT_PACKAGES=${APT_PACKAGES:-}
+# Debian packages the code needs at run time (space separated): EGL with Mesa's software
+# renderer for MuJoCo's offscreen rendering (PyAV, OpenCV and lzfse carry their own libraries).
+APT_PACKAGES=${APT_PACKAGES:-libegl1 libegl-mesa0 libgl1-mesa-dri}
 
 missing=()
 for pkg in $APT_PACKAGES; do

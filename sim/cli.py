@@ -120,6 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(handler=run_record)
+    st = sub.add_parser("strip", help="write a PNG strip of frames (RGB over depth) of a recording")
+    st.add_argument("recording", type=Path, help="a .r3d file")
+    st.add_argument("--out", type=Path, required=True, help="PNG to write")
+    st.add_argument("--frames", type=int, default=6, help="number of evenly spaced frames (default 6)")
+    st.set_defaults(handler=run_strip)
     return p
 
 
@@ -151,6 +156,41 @@ def run_record(args: argparse.Namespace) -> int:
         if not r.success:
             print(f"  failed  demo {r.index}: task not completed, not written")
     return 0 if len(ok) == len(results) else 1
+
+
+def frame_strip(recording: Path, frames: int = 6, height: int = 180) -> np.ndarray:
+    """Evenly spaced frames of a recording, RGB on top and depth (turbo colour map) below."""
+    import cv2
+
+    from stick_data.r3d import R3DReader
+
+    with R3DReader(recording) as r:
+        picks = np.linspace(0, len(r) - 1, max(1, frames)).round().astype(int)
+        tiles = []
+        for i in picks:
+            rgb = r.read_rgb(int(i))
+            w = round(rgb.shape[1] * height / rgb.shape[0])
+            depth = np.nan_to_num(r.read_depth(int(i)), nan=0.0, posinf=0.0)
+            d8 = (np.clip(depth / max(float(np.percentile(depth, 99)), 1e-3), 0, 1) * 255).astype(np.uint8)
+            depth_rgb = cv2.cvtColor(cv2.applyColorMap(d8, cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB)
+            tiles.append(np.concatenate([cv2.resize(rgb, (w, height)), cv2.resize(depth_rgb, (w, height))], axis=0))
+    return np.concatenate(tiles, axis=1)
+
+
+def run_strip(args: argparse.Namespace) -> int:
+    import cv2
+
+    from stick_data.r3d import R3DError
+
+    try:
+        strip = frame_strip(args.recording, args.frames)
+    except R3DError as e:
+        print(f"sim-stick: {e}", file=sys.stderr)
+        return 2
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(args.out), cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
+    print(f"{args.out}: {strip.shape[1]}x{strip.shape[0]}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -121,5 +121,7 @@ def test_cli_lists_tasks_and_records_convertible_demos(tmp_path):
                            "--gripper-from-metadata", "--quiet", "--json"], capture_output=True, text=True)  # fmt: skip
     assert conv.returncode == 0
     assert all(json.loads(line)["warnings"] == [] for line in conv.stdout.splitlines())
+    strip = run("strip", str(files[0]), "--out", str(tmp_path / "strip.png"), "--frames", "4")
+    assert strip.returncode == 0 and (tmp_path / "strip.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = run("record", "--task", "nope", "--out", str(tmp_path / "x"))
     assert bad.returncode == 2 and "drawer_open" in bad.stderr
