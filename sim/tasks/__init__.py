@@ -5,6 +5,7 @@ from __future__ import annotations
 from .base import Segment, Task
 from .door import DoorOpen
 from .drawer import DrawerClose, DrawerOpen
+from .pick_place import PickPlace
 from .switch import SwitchPress
 
 _REGISTRY: dict[str, type[Task]] = {}
@@ -17,7 +18,7 @@ def register(cls: type[Task]) -> type[Task]:
     return cls
 
 
-for _cls in (DrawerOpen, DrawerClose, DoorOpen, SwitchPress):
+for _cls in (DrawerOpen, DrawerClose, DoorOpen, SwitchPress, PickPlace):
     register(_cls)
 
 
