@@ -31,6 +31,7 @@ def render_rate(size: tuple[int, int], shadows: bool, frames: int = 60) -> float
 
 def physics_rate(frames: int = 300) -> float:
     import mujoco
+
     task = tasks.make("drawer_open", seed=0)
     stick = StickSim(task, task.stick_starts()[0], render=False)
     t0 = time.perf_counter()

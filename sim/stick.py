@@ -16,7 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from hardware import DOBBE_MOUNT, IPhoneMount
+from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_centre
 from stick_data import pose
 from stick_data.r3d import R3DWriter
 
@@ -28,7 +28,6 @@ FPS = 30.0
 SUBSTEPS = 20  # physics steps per 30 fps frame (TIMESTEP = 1/600 s)
 FINGER_TRAVEL = 0.05  # metres each finger moves out from closed: opening 1.0 = 10 cm gap
 FINGER_SQUEEZE = 0.025  # a closed command aims this far past closure, so the grip presses (~40 N)
-IPHONE_FOVY_DEG = 55.0  # vertical field of view of the iPhone main camera at 4:3
 
 
 def _quat_wxyz(r: np.ndarray) -> str:
@@ -36,10 +35,12 @@ def _quat_wxyz(r: np.ndarray) -> str:
     return vec((w, x, y, z))
 
 
-def stick_parts(parts: MJCFParts, start: np.ndarray, mount: IPhoneMount = DOBBE_MOUNT) -> None:
-    """Add the Stick (gripper, fingers, phone camera) and its mocap handle at ``start`` (W pose)."""
+def stick_parts(parts: MJCFParts, start: np.ndarray, fovy: float, mount: IPhoneMount = DOBBE_MOUNT) -> None:
+    """Add the Stick (gripper, fingers, phone camera) and its mocap handle at ``start`` (W pose).
+    ``fovy``: the iPhone camera's vertical field of view for the render size (``iphone_fovy``)."""
     cam = mount.transform()
-    phone_centre = cam @ np.array([0.03, -0.06, 0.006, 1.0])  # the phone extends behind the lens
+    phone_centre = cam @ np.array([*phone_body_centre(), 1.0])  # the phone extends behind the lens
+    half = [s / 2 for s in IPHONE_SIZE]
     p, q = vec(start[:3, 3]), _quat_wxyz(start[:3, :3])
     parts.worldbody.append(f"""    <body name="stick_target" mocap="true" pos="{p}" quat="{q}"/>
     <body name="stick" pos="{p}" quat="{q}" gravcomp="1">
@@ -47,8 +48,8 @@ def stick_parts(parts: MJCFParts, start: np.ndarray, mount: IPhoneMount = DOBBE_
       <inertial pos="0 0 0.12" mass="0.6" diaginertia="0.004 0.004 0.002"/>
       <geom name="stick_pole" type="capsule" fromto="0 0 -0.5 0 0 0.1" size="0.011" rgba="0.55 0.55 0.58 1" contype="0" conaffinity="0"/>
       <geom name="stick_palm" type="box" pos="0 0 0.16" size="0.03 0.014 0.028" rgba="0.12 0.12 0.13 1"/>
-      <geom name="phone" type="box" pos="{vec(phone_centre[:3])}" quat="{_quat_wxyz(cam[:3, :3])}" size="0.036 0.074 0.004" rgba="0.05 0.05 0.06 1" contype="0" conaffinity="0"/>
-      <camera name="iphone" pos="{vec(cam[:3, 3])}" quat="{_quat_wxyz(cam[:3, :3])}" fovy="{IPHONE_FOVY_DEG}"/>
+      <geom name="phone" type="box" pos="{vec(phone_centre[:3])}" quat="{_quat_wxyz(cam[:3, :3])}" size="{vec(half)}" rgba="0.05 0.05 0.06 1" contype="0" conaffinity="0"/>
+      <camera name="iphone" pos="{vec(cam[:3, 3])}" quat="{_quat_wxyz(cam[:3, :3])}" fovy="{fovy:.4f}"/>
       <body name="finger_left" pos="0.004 0 0.19" gravcomp="1">
         <joint name="finger_left" type="slide" axis="1 0 0" range="0 {FINGER_TRAVEL}" damping="5" armature="0.01"/>
         <geom type="box" pos="0.004 0 0.02" size="0.004 0.012 0.024" rgba="0.15 0.15 0.16 1" friction="1.5"/>
@@ -113,7 +114,7 @@ class StickSim:
                  depth_size: tuple[int, int] = (256, 192), render: bool = True):  # fmt: skip
         self.task = task
         parts = task.parts()
-        stick_parts(parts, start)
+        stick_parts(parts, start, iphone_fovy(*rgb_size))
         self.model = mujoco.MjModel.from_xml_string(parts.xml(f"{task.name}_stick"))
         self.data = mujoco.MjData(self.model)
         self._mocap = self.model.body("stick_target").mocapid[0]

@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from hardware import IPHONE_HFOV_DEG
 from sim import tasks
 from sim.render import camera_to_world
 from sim.stick import StickSim
@@ -59,8 +60,8 @@ def test_recording_reads_back_with_the_simulated_camera_poses(recorded):
         np.testing.assert_allclose(md.camera_to_world(), res.camera_poses, atol=1e-5)
         assert md.fps == 30.0 and md.timestamps[1] == pytest.approx(1 / 30)
         assert md.gripper[0] == pytest.approx(1.0, abs=1e-3) and md.gripper.min() < 0.2  # it closed
-        f = 0.5 * SMALL[1] / np.tan(np.deg2rad(55.0) / 2)
-        np.testing.assert_allclose(md.intrinsics, [[f, 0, 79.5], [0, f, 59.5], [0, 0, 1]])
+        f = 0.5 * SMALL[0] / np.tan(np.deg2rad(IPHONE_HFOV_DEG) / 2)  # 67 degrees across the long side
+        np.testing.assert_allclose(md.intrinsics, [[f, 0, 79.5], [0, f, 59.5], [0, 0, 1]], rtol=1e-5)
         assert r.read_depth(0).shape == (192, 256) and r.read_confidence(0).max() == 2
 
 

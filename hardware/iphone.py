@@ -1,0 +1,31 @@
+"""The phone itself: its main camera's field of view and its body size (for the simulated phone)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# iPhone main ("wide", 26 mm equivalent) camera: 4:3 sensor, 67 degrees across its long side
+# (ARKit reports fx ~ 1445 px at 1920x1440). The sensor's long side is the camera x axis.
+IPHONE_HFOV_DEG = 67.0
+IPHONE_SIZE = (0.1467, 0.0715, 0.0078)  # long side, short side, thickness (m), an iPhone 13/14
+IPHONE_LENS_INSET = 0.02  # lens centre from the phone's top and side edges (m)
+
+
+def iphone_fovy(width: int, height: int, hfov_deg: float = IPHONE_HFOV_DEG) -> float:
+    """Vertical field of view (degrees) of a landscape iPhone frame of ``width`` x ``height`` pixels.
+
+    MuJoCo cameras take ``fovy``; an iPhone frame is a crop of the 4:3 sensor along its short side,
+    so the long side keeps ``hfov_deg`` and the short side shrinks with the aspect ratio. Frames from
+    the camera are landscape (its x axis is the sensor's long side): a portrait frame is a rotated one.
+    """
+    if width < height:
+        raise ValueError(f"render {width}x{height} from the iPhone camera in landscape and rotate for portrait")
+    half = np.tan(np.radians(hfov_deg) / 2) * height / width
+    return float(np.degrees(2 * np.arctan(half)))
+
+
+def phone_body_centre() -> tuple[float, float, float]:
+    """Centre of the phone's body in its camera frame: ARKit x runs from the lens end along the long
+    side, y toward the lens side, and the body sits 1 mm behind the lens (+z)."""
+    length, width, thickness = IPHONE_SIZE
+    return (length / 2 - IPHONE_LENS_INSET, -(width / 2 - IPHONE_LENS_INSET), thickness / 2 + 1e-3)
