@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_centre
+from sim.render import camera_to_world
 
 URDF_PACKAGE = "stretch_urdf"
 URDF_FILE = "SE3/stretch_description_SE3_eoa_wrist_dw3_tool_sg3.urdf"
@@ -368,8 +369,4 @@ def set_joint_positions(
 
 def camera_pose(model: mujoco.MjModel, data: mujoco.MjData, name: str = CAMERA) -> np.ndarray:
     """4x4 camera-to-world pose of camera ``name`` (ARKit axes: x right, y up, looking along -z)."""
-    cam = model.camera(name).id
-    pose = np.eye(4)
-    pose[:3, :3] = data.cam_xmat[cam].reshape(3, 3)
-    pose[:3, 3] = data.cam_xpos[cam]
-    return pose
+    return camera_to_world(model, data, name)

@@ -23,7 +23,7 @@ class SwitchPress(Task):
     def sample(self, rng: np.random.Generator) -> None:
         self.origin = np.array([rng.uniform(-0.3, 0.3), rng.uniform(0.9, 1.1), 0.0])
         self.yaw = rng.uniform(-0.25, 0.25)
-        self.height = rng.uniform(0.9, 1.15)
+        self.height = rng.uniform(0.85, 1.05)  # the Stretch lift reaches the wrist to ~1.2 m
         self.panel_rgb, self.plate_rgb = rng.uniform(0.3, 0.9, 3), rng.uniform(0.6, 1.0, 3)
         self.rocker_rgb = rng.uniform(0.4, 1.0, 3)
 

@@ -1,0 +1,166 @@
+"""``StretchEnv``: the simulated Stretch in a task's home, the stand-in for the real robot.
+
+The robot stands beside the fixture with its arm (which extends along the base's -y) pointing at
+it, so that the wrist frame W (``link_wrist_roll``) faces the fixture the way the Stick did in
+the demonstrations. ``reset(i)`` puts the wrist at evaluation start i: the demo distance in front
+of the fixture, shifted by the base (lateral) and the lift (height) per ``EVAL_STARTS``, a fixed
+schedule that avoids the demo grid. ``command`` is synchronous, as the robot server's loop needs:
+it steps physics until the joints reach their targets or a timeout passes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+
+from hardware import iphone_fovy
+from stick_data import pose
+
+from . import tasks
+from .render import RGBDCamera, camera_to_world
+from .scene import TIMESTEP
+from .stretch import ROOT_BODY, StretchJointState, set_joint_positions, set_physics_options, set_targets, stretch_spec
+from .stretch.model import GRIPPER_RANGE
+
+PREFIX = "robot/"
+START_DISTANCE = 0.35  # metres from the grasp point, as the demo grid (Task.stick_starts)
+NOMINAL_ARM = 0.10  # arm extension at the evaluation starts: + START_DISTANCE stays within the 0.52 m reach
+# (lateral via the base, height via the lift), metres from the grid centre; the demo grid uses
+# lateral multiples of 0.06 and heights of 0.04, so none of these coincide with a demo start.
+EVAL_STARTS: tuple[tuple[float, float], ...] = (
+    (-0.09, -0.02), (-0.09, 0.06), (-0.03, -0.06), (-0.03, 0.02), (0.03, -0.02),
+    (0.03, 0.06), (0.09, -0.06), (0.09, 0.02), (-0.06, -0.06), (0.06, 0.06),
+)  # fmt: skip
+POSITION_TOL, ANGLE_TOL = 0.005, 0.02  # "reached": metres, radians
+
+
+@lru_cache(maxsize=1)
+def _zero_wrist() -> tuple[np.ndarray, np.ndarray]:
+    """W's position and orientation in the base frame with every joint at zero (from the model)."""
+    spec = stretch_spec()
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    set_joint_positions(model, data, StretchJointState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    b = model.body("link_wrist_roll").id
+    return data.xpos[b].copy(), data.xmat[b].reshape(3, 3).copy()
+
+
+@dataclass
+class Observation:
+    rgb: np.ndarray  # (h, w, 3) uint8 from the wrist iPhone camera, landscape
+    depth: np.ndarray  # (192, 256) float32 metres
+    joints: StretchJointState
+    camera_pose: np.ndarray  # 4x4 camera-to-world (ARKit axes)
+    time: float  # simulated seconds since reset
+
+
+@dataclass
+class MoveResult:
+    reached: bool
+    seconds: float  # simulated time the move took
+    joints: StretchJointState
+
+
+class StretchEnv:
+    def __init__(self, task: str | tasks.Task, seed: int = 0, rgb_size: tuple[int, int] = (640, 480),
+                 depth_size: tuple[int, int] = (256, 192), shadows: bool = True, render: bool = True):  # fmt: skip
+        self.task = tasks.make(task, seed=seed, shadows=shadows) if isinstance(task, str) else task
+        self.base_pose, self.wrist = self._placement()
+        scene = mujoco.MjSpec.from_string(self.task.parts().xml(f"{self.task.name}_stretch"))
+        set_physics_options(scene, timestep=TIMESTEP)
+        x, y, z, w = pose.matrix_to_quat(self.base_pose[:3, :3])
+        frame = scene.worldbody.add_frame(pos=self.base_pose[:3, 3], quat=[w, x, y, z])
+        frame.attach_body(stretch_spec(fovy=iphone_fovy(*rgb_size)).body(ROOT_BODY), PREFIX, "")
+        self.model = scene.compile()
+        self.data = mujoco.MjData(self.model)
+        self.camera = RGBDCamera(self.model, PREFIX + "iphone", rgb_size, depth_size, shadows) if render else None
+        self._t0 = 0.0
+        self.reset(0)
+
+    # -- placement
+    def _placement(self) -> tuple[np.ndarray, StretchJointState]:
+        """Base pose and the wrist angles that make W face the fixture as at the demo grid centre."""
+        centre = pose.make_transform(np.eye(3), -START_DISTANCE * self.task.approach_direction) @ self.task.grasp_pose()
+        z_world = np.array([0.0, 0.0, 1.0])
+        y_base = -self.task.approach_direction
+        base_r = np.stack([np.cross(y_base, z_world), y_base, z_world], axis=1)
+        p0, w0 = _zero_wrist()  # the wrist roll then turns W's x and y about its z
+        m = w0.T @ base_r.T @ centre[:3, :3]
+        if abs(m[2, 2] - 1.0) > 1e-6:
+            raise ValueError(f"{self.task.name}: the demo wrist orientation is not reachable by wrist roll alone")
+        roll = float(np.arctan2(m[1, 0], m[0, 0]))
+        lift = centre[2, 3] - p0[2]
+        offset = base_r @ (p0 + np.array([0.0, -NOMINAL_ARM, 0.0]))
+        base = pose.make_transform(base_r, np.array([*(centre[:2, 3] - offset[:2]), 0.0]))
+        wrist = StretchJointState(base_x=0.0, lift=lift, arm=NOMINAL_ARM, wrist_roll=roll, gripper=GRIPPER_RANGE[1])
+        return base, wrist
+
+    def start_state(self, i: int) -> StretchJointState:
+        lateral, height = EVAL_STARTS[i % len(EVAL_STARTS)]
+        w = self.wrist
+        return StretchJointState(w.base_x + lateral, w.lift + height, w.arm, w.wrist_yaw, w.wrist_pitch,
+                                 w.wrist_roll, w.gripper)  # fmt: skip
+
+    # -- episode
+    def reset(self, start: int = 0) -> Observation | None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.task.initialize(self.model, self.data)
+        set_joint_positions(self.model, self.data, self.start_state(start), PREFIX)
+        mujoco.mj_step(self.model, self.data, nstep=30)  # settle contacts
+        self._t0 = self.data.time
+        return self.observe() if self.camera is not None else None
+
+    def joints(self) -> StretchJointState:
+        return StretchJointState.read(self.model, self.data, PREFIX)
+
+    def wrist_pose(self) -> np.ndarray:
+        b = self.model.body(PREFIX + "link_wrist_roll").id
+        return pose.make_transform(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
+
+    def camera_pose(self) -> np.ndarray:
+        return camera_to_world(self.model, self.data, PREFIX + "iphone")
+
+    def observe(self) -> Observation:
+        if self.camera is None:
+            raise ValueError("observe() needs rendering (render=True)")
+        rgb, depth = self.camera.render(self.data)
+        return Observation(rgb, depth, self.joints(), self.camera_pose(), self.data.time - self._t0)
+
+    def command(self, targets: StretchJointState | dict[str, float], timeout: float = 5.0) -> MoveResult:
+        """Set joint targets and step until every commanded joint is within tolerance and still
+        (the gripper: until it stops, since a grasped object stops it short), or ``timeout``."""
+        goal = targets.as_dict() if isinstance(targets, StretchJointState) else dict(targets)
+        set_targets(self.model, self.data, goal, PREFIX)
+        t_start = self.data.time
+        previous = self.joints().as_dict()
+        while self.data.time - t_start < timeout:
+            mujoco.mj_step(self.model, self.data, nstep=20)
+            now = self.joints().as_dict()
+            if all(self._done(name, value, now[name], previous[name]) for name, value in goal.items()):
+                return MoveResult(True, self.data.time - t_start, self.joints())
+            previous = now
+        return MoveResult(False, self.data.time - t_start, self.joints())
+
+    @staticmethod
+    def _done(name: str, target: float, now: float, before: float) -> bool:
+        still = abs(now - before) < 1e-4
+        if name == "gripper":
+            return still
+        tol = POSITION_TOL if name in ("base_x", "lift", "arm") else ANGLE_TOL
+        return abs(now - target) < tol and still
+
+    def success(self) -> bool:
+        return self.task.success(self.model, self.data)
+
+    def close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
+
+    def __enter__(self) -> StretchEnv:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
