@@ -126,3 +126,16 @@ def test_cli_lists_tasks_and_records_convertible_demos(tmp_path):
     assert strip.returncode == 0 and (tmp_path / "strip.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = run("record", "--task", "nope", "--out", str(tmp_path / "x"))
     assert bad.returncode == 2 and "drawer_open" in bad.stderr
+
+
+def test_every_task_records_a_demo_that_converts_without_warnings(tmp_path):
+    from sim.cli import RecordJob, record
+
+    jobs = [RecordJob(name, 4, 0, (5, 5), tmp_path / "rec", SMALL, "landscape", False, False) for name in tasks.names()]
+    results = record(jobs, workers=2, progress=False)
+    assert all(r.success for r in results), [(j.task, r.success) for j, r in zip(jobs, results, strict=True)]
+    converted = convert_batch(sorted((tmp_path / "rec").glob("*.r3d")),
+                              ConvertOptions(out=tmp_path / "ds", task="T", home="H", env="E", gripper_from_metadata=True),
+                              workers=2, progress=False)  # fmt: skip
+    assert [r.status for r in converted] == ["converted"] * len(jobs)
+    assert all(r.warnings == [] for r in converted)
