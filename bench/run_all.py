@@ -19,6 +19,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import bench_convert  # noqa: E402
+import bench_ik  # noqa: E402
+import bench_loader  # noqa: E402
 import bench_sim  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,6 +49,8 @@ def main() -> int:
     sections = [
         bench_convert.markdown(bench_convert.run(work / "convert")),
         bench_sim.markdown(bench_sim.run(work / "sim")),
+        bench_ik.markdown(bench_ik.run()),
+        bench_loader.markdown(bench_loader.run(work / "loader")),
     ]
     text = "# Benchmarks\n\nWritten by `make bench`; numbers from one run on this machine:\n\n" + machine()
     text += "\n\n" + "\n".join(sections)

@@ -1,1 +1,4 @@
-"""Stage placeholder: see the open issue for robot_server; nothing is implemented here yet."""
+"""Stage 4, the robot server: ``urdf`` builds the Stretch-with-iPhone URDF, ``kinematics`` the camera FK/IK on it.
+
+The control loop, backends, remote inference and CLI of issue 6 are still to come.
+"""

@@ -85,7 +85,8 @@ def iter_video(path: str | os.PathLike) -> Iterator[np.ndarray]:
         s = c.streams.video[0]
         s.thread_type = "AUTO"
         for f in c.decode(s):
-            yield f.to_ndarray(format="rgb24")
+            # threads=1: swscale's automatic thread pool makes forked children hang when they decode
+            yield f.to_ndarray(format="rgb24", threads=1)
 
 
 def read_video(path: str | os.PathLike) -> np.ndarray:

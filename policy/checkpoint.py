@@ -1,0 +1,48 @@
+"""The policy checkpoint: one file with everything the robot needs to act exactly as trained.
+
+``{"format", "version", "method", "model", "stats", "preprocess", "config", "axis_change",
+"gripper_threshold", "code_version", "epoch", "val_loss", "optimizer", "scheduler", "rng"}``;
+``policy.load(path)`` is the only reader on the robot side. Written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import torch
+
+FORMAT = "dobbe-home.policy"
+VERSION = 1
+
+
+def save(path: str | os.PathLike, payload: dict) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    torch.save({"format": FORMAT, "version": VERSION, **payload}, buffer)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        tmp.write_bytes(buffer.getvalue())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def read(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict:
+    """Load and check a policy checkpoint; ValueError naming the file otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: policy checkpoint not found")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable policy checkpoint ({e})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} checkpoint (an original Dobb-E file loads with "
+                         "policy.models.loading.load_dobbe_policy)")  # fmt: skip
+    if payload.get("version") != VERSION:
+        raise ValueError(f"{path}: checkpoint version {payload.get('version')!r}, this code reads {VERSION}")
+    return payload

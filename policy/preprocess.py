@@ -1,0 +1,207 @@
+"""The one preprocessing path from a 256x256 dataset frame (or any camera frame) to the policy input.
+
+Training, offline evaluation and the robot server all call these functions, so what the robot
+runs is what was trained. The image path is, in uint8:
+
+1. any frame that is not 256x256 is squashed to it by ``stick_data.image.resize_to_model`` (what
+   the converter did when it wrote the dataset video);
+2. the 256x256 frame is squashed to ``image_size`` by the same function (no crop);
+3. ``/ 255`` and ImageNet normalization.
+
+A square uint8 frame already at ``image_size`` is taken to be the output of step 2 (the dataset
+cache can store frames at the model size, see ``policy.data``), so caching step 2 changes nothing.
+
+The original Dobb-E trained on RandomResizedCrop 224-of-256 and evaluated on resize 256 + centre
+crop 224: two different views. Here eval is the full frame, and ``TrainAugment`` crops around the
+full frame (scale near 1) of the same step-2 image, so with its randomness switched off it *is*
+the eval view (tested).
+
+Depth follows formats.md section 4 exactly (NaN/inf/negative -> 0, 4x4 average pool to 48x64,
+4x4 grid of 12x16 patches, median of each). The median is torch's (the lower of the two middle
+values for the 192 values of a patch), as the original ``DepthBC`` computed it, so original
+checkpoints see the depth features they were trained on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import kornia.augmentation as K
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from stick_data.image import MODEL_FRAME_SIZE, resize_to_model
+from stick_data.trajectory import DEPTH_SHAPE
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+DEPTH_POOL = 4  # 192x256 -> 48x64
+DEPTH_GRID = 4  # 4x4 patches of 12x16 -> 16 values
+DEPTH_FEATURES = DEPTH_GRID * DEPTH_GRID
+
+ArrayLike = np.ndarray | torch.Tensor
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    """Everything the robot needs to reproduce the training input; saved in the checkpoint."""
+
+    image_size: int = 224  # model input side; 224 as the paper, 96-128 for CPU budgets
+    use_depth: bool = True
+    mean: tuple[float, float, float] = IMAGENET_MEAN
+    std: tuple[float, float, float] = IMAGENET_STD
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PreprocessConfig:
+        return cls(int(d["image_size"]), bool(d["use_depth"]), tuple(d["mean"]), tuple(d["std"]))
+
+
+# ---------------------------------------------------------------- RGB
+
+
+def _as_uint8_batch(rgb: ArrayLike) -> np.ndarray | torch.Tensor:
+    """(H, W, 3) or (B, H, W, 3) uint8 -> (B, H, W, 3); rejects floats (a silent /255 bug otherwise)."""
+    if rgb.dtype not in (np.uint8, torch.uint8):
+        raise TypeError(f"expected uint8 RGB, got {rgb.dtype}")
+    if rgb.ndim == 3:
+        rgb = rgb[None]
+    if rgb.ndim != 4 or rgb.shape[-1] != 3:
+        raise ValueError(f"expected (H, W, 3) or (B, H, W, 3) RGB, got shape {tuple(rgb.shape)}")
+    return rgb
+
+
+def model_frames(rgb: ArrayLike, image_size: int) -> torch.Tensor:
+    """Steps 1-2 of the module docstring: uint8 ``(B, S, S, 3)`` at the model size.
+
+    Frames already ``S x S`` pass through; others are resized on the CPU with
+    ``stick_data.image.resize_to_model``, first to 256 (the dataset frame), then to ``S``. A tensor
+    comes back on its device.
+    """
+    rgb = _as_uint8_batch(rgb)
+    if tuple(rgb.shape[1:3]) == (image_size, image_size):
+        return torch.as_tensor(rgb)
+    frames = rgb.cpu().numpy() if isinstance(rgb, torch.Tensor) else rgb
+    out = np.empty((len(frames), image_size, image_size, 3), np.uint8)
+    for j, frame in enumerate(frames):
+        out[j] = resize_to_model(resize_to_model(np.ascontiguousarray(frame), MODEL_FRAME_SIZE), image_size)
+    return torch.from_numpy(out).to(rgb.device if isinstance(rgb, torch.Tensor) else "cpu")
+
+
+def _to_unit_float(frames: torch.Tensor) -> torch.Tensor:
+    """uint8 (B, S, S, 3) -> float32 (B, 3, S, S) in [0, 1]."""
+    return frames.permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def _normalize(x: torch.Tensor, cfg: PreprocessConfig) -> torch.Tensor:
+    mean = torch.tensor(cfg.mean, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
+    std = torch.tensor(cfg.std, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
+    return (x - mean) / std
+
+
+def preprocess_rgb(rgb: ArrayLike, cfg: PreprocessConfig = PreprocessConfig()) -> torch.Tensor:
+    """Eval / robot view: uint8 RGB ``(H, W, 3)`` or ``(B, H, W, 3)``, any size -> float32 ``(B, 3, S, S)``."""
+    return _normalize(_to_unit_float(model_frames(rgb, cfg.image_size)), cfg)
+
+
+# ---------------------------------------------------------------- depth
+
+
+def mask_low_confidence(depth: ArrayLike, confidence: ArrayLike, min_confidence: int) -> ArrayLike:
+    """Depth with pixels of confidence < ``min_confidence`` set to NaN (0 keeps everything).
+
+    Optional masking (issue 4 A); the robot must apply it with the same threshold as training.
+    """
+    if min_confidence <= 0:
+        return depth
+    if isinstance(depth, torch.Tensor):
+        return torch.where(torch.as_tensor(confidence) < min_confidence, torch.nan, depth)
+    return np.where(np.asarray(confidence) < min_confidence, np.float32(np.nan), depth).astype(np.float32)
+
+
+def preprocess_depth(depth: ArrayLike) -> torch.Tensor:
+    """Metres ``(H, W)`` or ``(B, H, W)`` (NaN/inf allowed) -> ``(B, 16)`` float32 patch medians, row-major.
+
+    Invalid values (NaN, inf, negative) become 0 as in the original; depth of another size is
+    first resized (nearest, half-pixel centres) to 192x256.
+    """
+    d = torch.as_tensor(depth).float()
+    if d.ndim == 2:
+        d = d[None]
+    if d.ndim != 3:
+        raise ValueError(f"expected (H, W) or (B, H, W) depth, got shape {tuple(d.shape)}")
+    d = torch.where(torch.isfinite(d) & (d > 0), d, torch.zeros((), dtype=d.dtype, device=d.device))
+    d = d[:, None]
+    if tuple(d.shape[-2:]) != DEPTH_SHAPE:
+        d = F.interpolate(d, size=DEPTH_SHAPE, mode="nearest-exact")
+    d = F.avg_pool2d(d, DEPTH_POOL)[:, 0]  # (B, 48, 64)
+    b, h, w = d.shape
+    ph, pw = h // DEPTH_GRID, w // DEPTH_GRID
+    patches = d.reshape(b, DEPTH_GRID, ph, DEPTH_GRID, pw).permute(0, 1, 3, 2, 4).reshape(b, DEPTH_FEATURES, ph * pw)
+    return patches.median(dim=-1).values
+
+
+# ---------------------------------------------------------------- training augmentation
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Per-sample training augmentation; the paper's jitter 0.4, grayscale 0.15, blur 0.15; no flip
+    (actions are not mirror-symmetric). Crop scale/ratio stay near the full frame so the mean view
+    is the eval view. Hue jitter costs about half the augmentation time on CPU (batch 32 at 96 px:
+    58 vs 33 ms; at 224 px: 276 vs 141 ms): ``hue=0`` where that matters."""
+
+    crop_scale: tuple[float, float] = (0.8, 1.0)
+    crop_ratio: tuple[float, float] = (0.9, 1.1)
+    jitter: float = 0.4  # brightness, contrast, saturation
+    hue: float = 0.1
+    jitter_p: float = 0.8
+    grayscale_p: float = 0.15
+    blur_p: float = 0.15
+    blur_sigma: tuple[float, float] = (0.1, 2.0)  # at 224 px; scaled with image_size
+
+
+def _blur_kernel(image_size: int) -> int:
+    """About a tenth of the image, odd (SimCLR's rule: 23 at 224)."""
+    return max(3, (image_size // 10) | 1)
+
+
+class TrainAugment(torch.nn.Module):
+    """uint8 ``(B, H, W, 3)`` dataset batch -> augmented, normalized float32 ``(B, 3, S, S)``.
+
+    Each sample draws its own crop, jitter, grayscale and blur (kornia, ``same_on_batch=False``).
+    Randomness: kornia draws from torch's global RNG, so ``torch.manual_seed`` makes a run
+    reproducible. With ``seed`` given, the module keeps its own ``torch.Generator`` instead: each
+    call runs kornia under ``torch.random.fork_rng`` seeded from that generator, so the augmentation
+    stream is reproducible and the global RNG is left untouched.
+    """
+
+    def __init__(self, cfg: PreprocessConfig = PreprocessConfig(), aug: AugmentConfig = AugmentConfig(),
+                 seed: int | None = None):  # fmt: skip
+        super().__init__()
+        self.cfg = cfg
+        s = cfg.image_size
+        sigma = tuple(v * s / 224 for v in aug.blur_sigma)
+        self.augment = torch.nn.Sequential(
+            K.RandomResizedCrop((s, s), scale=aug.crop_scale, ratio=aug.crop_ratio),
+            K.ColorJitter(aug.jitter, aug.jitter, aug.jitter, aug.hue, p=aug.jitter_p),
+            K.RandomGrayscale(p=aug.grayscale_p),
+            K.RandomGaussianBlur(_blur_kernel(s), sigma, p=aug.blur_p),
+        )
+        self.generator = None if seed is None else torch.Generator().manual_seed(seed)
+
+    def forward(self, rgb: ArrayLike) -> torch.Tensor:
+        size = self.cfg.image_size
+        if tuple(rgb.shape[-3:-1]) not in {(MODEL_FRAME_SIZE, MODEL_FRAME_SIZE), (size, size)}:
+            raise ValueError(f"dataset frames are {tuple(rgb.shape[-3:-1])}: cache them at 256 or at image_size {size}")
+        x = _to_unit_float(model_frames(rgb, size))
+        if self.generator is None:
+            return _normalize(self.augment(x), self.cfg)
+        seed = int(torch.randint(2**62, (1,), generator=self.generator))
+        devices = list(range(torch.cuda.device_count())) if x.is_cuda else []
+        with torch.random.fork_rng(devices=devices):
+            torch.manual_seed(seed)
+            return _normalize(self.augment(x), self.cfg)

@@ -1,0 +1,112 @@
+"""policy-train / policy.load / policy-eval on a small simulated dataset: learning happens (well
+below predicting the mean), checkpoints reload to identical actions, VINN fits, eval writes its
+report, and the Hydra command line works."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import policy
+from policy import checkpoint, train
+from sim.cli import RecordJob, record
+from stick_data.convert import ConvertOptions, convert_batch
+
+CONFIG = Path(__file__).resolve().parent.parent / "configs" / "finetune"
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("policy")
+    jobs = [
+        RecordJob("drawer_open", 0, i, (5, 5), base / "rec", (160, 120), "landscape", False, False) for i in range(6)
+    ]
+    results = record(jobs, workers=2, progress=False)
+    assert all(r.success for r in results)
+    files = sorted((base / "rec").glob("*.r3d"))
+    for val, chunk in ((False, files[:5]), (True, files[5:])):
+        opts = ConvertOptions(out=base / "ds", task="Drawer_Opening", home="Sim", env="Env1", val=val,
+                              gripper_from_metadata=True)  # fmt: skip
+        assert all(r.status == "converted" for r in convert_batch(chunk, opts, workers=1, progress=False))
+    return base / "ds"
+
+
+def config(root: Path, out: Path, **over) -> dict:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=str(CONFIG), version_base=None):
+        cfg = compose(config_name="cpu", overrides=[f"data.root={root}", f"out_dir={out}", "train.epochs=8",
+                                                    *[f"{k}={v}" for k, v in over.items()]])  # fmt: skip
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+@pytest.fixture(scope="module")
+def trained(dataset, tmp_path_factory) -> tuple[dict, Path]:
+    out = tmp_path_factory.mktemp("run")
+    return train.run(config(dataset, out)), out
+
+
+def test_training_learns_well_below_predicting_the_mean(trained):
+    summary, out = trained
+    assert summary["train_samples"] > 400 and summary["val_samples"] > 50
+    assert summary["best_val_loss"] < 0.6 * summary["predict_the_mean_val_loss"], summary
+    losses = [h["train_loss"] for h in summary["history"]]
+    assert losses[-1] < losses[0]
+    assert (out / "best.pt").is_file() and (out / "last.pt").is_file()
+    last = checkpoint.read(out / "last.pt")
+    assert last["epoch"] == 7 and last["axis_change"] == "landscape"  # truly the last epoch
+
+
+def test_checkpoint_reloads_to_identical_actions(trained, dataset):
+    _, out = trained
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (3, 256, 256, 3), dtype=np.uint8)
+    depth = rng.uniform(0.2, 2.0, (3, 192, 256)).astype(np.float32)
+    depth[0, :10] = np.nan
+    a, b = policy.load(out / "best.pt"), policy.load(out / "best.pt")
+    np.testing.assert_array_equal(a.act_batch(rgb, depth), b.act_batch(rgb, depth))
+    single = a.act(rgb[0], depth[0])
+    assert single.shape == (7,) and np.isfinite(single).all()
+    np.testing.assert_allclose(single, a.act_batch(rgb, depth)[0], rtol=1e-5, atol=1e-6)
+    big = a.act(np.repeat(np.repeat(rgb[0], 2, axis=0), 2, axis=1), depth[0])  # any input size
+    assert big.shape == (7,)
+
+
+def test_resume_continues_from_the_last_epoch(trained, dataset, tmp_path):
+    _, out = trained
+    cfg = config(dataset, tmp_path, **{"train.epochs": 9, "train.resume": str(out / "last.pt")})
+    summary = train.run(cfg)
+    assert [h["epoch"] for h in summary["history"]] == list(range(1, 10))
+    assert checkpoint.read(tmp_path / "last.pt")["epoch"] == 8
+
+
+def test_vinn_fits_and_acts(dataset, tmp_path):
+    summary = train.run(config(dataset, tmp_path, method="vinn", **{"train.epochs": 1}))
+    assert summary["bank"] > 400
+    p = policy.load(tmp_path / "best.pt")
+    rgb = np.zeros((256, 256, 3), np.uint8)
+    a = p.act(rgb, np.ones((192, 256), np.float32))
+    assert a.shape == (7,) and np.isfinite(a).all()
+
+
+def test_policy_eval_and_hydra_cli(trained, dataset, tmp_path):
+    _, out = trained
+    r = subprocess.run([sys.executable, "-m", "policy.evaluate", str(out / "best.pt"), f"out={tmp_path}"],
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "eval.json").read_text())
+    assert report["mean_mse_normalized"] < report["predict_the_mean_mse_normalized"]
+    assert 0.5 <= report["gripper_accuracy"] <= 1.0
+    assert (tmp_path / "actions.png").read_bytes()[:4] == b"\x89PNG"
+    cli = subprocess.run([sys.executable, "-m", "policy.train", "--config-name", "cpu", f"data.root={dataset}",
+                          f"out_dir={tmp_path / 'cli'}", "train.epochs=1", "model.encoder=small_cnn"],
+                         capture_output=True, text=True)  # fmt: skip
+    assert cli.returncode == 0, cli.stderr[-2000:]
+    assert (tmp_path / "cli" / "last.pt").is_file() and (tmp_path / "cli" / ".hydra" / "config.yaml").is_file()
+    assert json.loads(cli.stdout.strip().splitlines()[-1])["epochs"] == 1
