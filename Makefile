@@ -14,7 +14,7 @@ test-slow: setup
 	$(PY) -m pytest -q -m slow
 
 demo: setup
-	$(PY) -m stick_data.demo
+	$(PY) -m dobbe demo
 
 bench: setup
 	$(PY) bench/run_all.py

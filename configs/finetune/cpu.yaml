@@ -27,7 +27,7 @@ augment:              # per-sample, on the batch (policy.preprocess.AugmentConfi
   hue: 0.0            # hue jitter is half the augmentation cost on CPU; brightness/contrast/saturation stay
 
 train:
-  epochs: 12
+  epochs: 10
   batch_size: 64
   lr: 1.0e-3
   weight_decay: 1.5e-6
