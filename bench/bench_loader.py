@@ -130,7 +130,7 @@ def run(workdir: Path) -> dict:
     root = make_dataset(Path(workdir))
     # In a helper process: stick_data.video decodes with swscale threads, which would leave this
     # process unable to decode in forked workers (the baseline's workers).
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as helper:
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as helper:
         build_s, reopen_s = helper.submit(build_cache, root).result()
     cfg = DataConfig(root=str(root))
     ours = StickDataset([t for t, _ in discover(cfg)], cfg)

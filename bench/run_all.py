@@ -7,8 +7,10 @@ machine: other jobs on the 2 cores make every number meaningless.
 from __future__ import annotations
 
 import datetime
+import importlib
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -18,12 +20,9 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-import bench_convert  # noqa: E402
-import bench_ik  # noqa: E402
-import bench_loader  # noqa: E402
-import bench_sim  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
+MARK = "<<<benchmark markdown>>>\n"
 
 
 def cpu_model() -> str:
@@ -44,14 +43,33 @@ def machine() -> str:
     ])  # fmt: skip
 
 
+BENCHMARKS = {  # name -> (module, needs a work folder)
+    "convert": ("bench_convert", True),
+    "sim": ("bench_sim", True),
+    "ik": ("bench_ik", False),
+    "loader": ("bench_loader", True),
+}
+
+
+def run_one(name: str, work: Path) -> str:
+    """One benchmark in this process; returns its markdown section."""
+    module_name, needs_dir = BENCHMARKS[name]
+    module = importlib.import_module(module_name)
+    return module.markdown(module.run(work / name) if needs_dir else module.run())
+
+
 def main() -> int:
-    work = Path(tempfile.gettempdir()) / "dobbe_bench"
-    sections = [
-        bench_convert.markdown(bench_convert.run(work / "convert")),
-        bench_sim.markdown(bench_sim.run(work / "sim")),
-        bench_ik.markdown(bench_ik.run()),
-        bench_loader.markdown(bench_loader.run(work / "loader")),
-    ]
+    if len(sys.argv) == 3 and sys.argv[1] == "--one":
+        print(MARK + run_one(sys.argv[2], Path(tempfile.gettempdir()) / "dobbe_bench"))
+        return 0
+    sections = []
+    for name in BENCHMARKS:  # each in a fresh process: no state (GL contexts, thread pools) leaks between them
+        print(f"bench: {name} ...", file=sys.stderr, flush=True)
+        done = subprocess.run([sys.executable, __file__, "--one", name], capture_output=True, text=True)
+        if done.returncode != 0:
+            print(done.stderr[-4000:], file=sys.stderr)
+            return done.returncode
+        sections.append(done.stdout.split(MARK, 1)[1])
     text = "# Benchmarks\n\nWritten by `make bench`; numbers from one run on this machine:\n\n" + machine()
     text += "\n\n" + "\n".join(sections)
     (ROOT / "docs" / "benchmarks.md").write_text(text)

@@ -169,8 +169,15 @@ def run(cfg: dict) -> dict:
     for epoch in range(start_epoch, epochs):
         model.train()
         losses = []
-        bar = tqdm(_batches(train_loader, device), total=len(train_loader), desc=f"epoch {epoch + 1}/{epochs}",
-                   unit="batch", file=sys.stderr, leave=False, disable=None)  # fmt: skip  (None: off when not a TTY)
+        bar = tqdm(
+            _batches(train_loader, device),
+            total=len(train_loader),
+            desc=f"epoch {epoch + 1}/{epochs}",
+            unit="batch",
+            file=sys.stderr,
+            leave=False,
+            disable=None,
+        )  # fmt: skip  (None: off when not a TTY)
         for batch in bar:
             image, depth = _inputs(batch, pre, augment)
             with torch.autocast(device.type, enabled=use_amp):

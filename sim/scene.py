@@ -38,7 +38,7 @@ class MJCFParts:
   <option timestep="{TIMESTEP:.8f}" cone="elliptic" impratio="10" integrator="implicitfast"/>
   <visual>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
-    <quality shadowsize="2048"/>
+    <quality shadowsize="1024" offsamples="0"/>  <!-- no MSAA: frames are downscaled 2.5x to 256 anyway; 2x faster on llvmpipe -->
     <map znear="0.005" zfar="30"/>
   </visual>
   <asset>
