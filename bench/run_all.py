@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime
 import importlib
+import importlib.metadata
 import os
 import platform
 import subprocess
@@ -39,7 +40,8 @@ def machine() -> str:
     return "\n".join([
         f"- date: {datetime.date.today().isoformat()}",
         f"- CPU: {cpu_model()}, {os.cpu_count()} cores; {platform.system()} {platform.machine()}",
-        f"- Python {platform.python_version()}, numpy {np.__version__}, OpenCV {cv2.__version__}, PyAV {av.__version__}",
+        f"- Python {platform.python_version()}, numpy {np.__version__}, OpenCV {cv2.__version__}, PyAV {av.__version__}, "
+        f"torch {importlib.metadata.version('torch')}, MuJoCo {importlib.metadata.version('mujoco')}",
     ])  # fmt: skip
 
 
