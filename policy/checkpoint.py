@@ -7,28 +7,19 @@
 
 from __future__ import annotations
 
-import io
 import os
 from pathlib import Path
 
 import torch
+
+from stick_data.atomic import torch_save_atomic
 
 FORMAT = "dobbe-home.policy"
 VERSION = 1
 
 
 def save(path: str | os.PathLike, payload: dict) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buffer = io.BytesIO()
-    torch.save({"format": FORMAT, "version": VERSION, **payload}, buffer)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_bytes(buffer.getvalue())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return torch_save_atomic(path, {"format": FORMAT, "version": VERSION, **payload})
 
 
 def read(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict:

@@ -10,7 +10,6 @@ frame, so it must cost well under a millisecond per frame on one CPU thread.
 
 from __future__ import annotations
 
-import io
 import itertools
 import os
 from dataclasses import asdict, dataclass, field
@@ -20,6 +19,8 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
+
+from ..atomic import torch_save_atomic
 
 FORMAT = "stick_data.gripper"
 FORMAT_VERSION = 1
@@ -115,7 +116,6 @@ class TrainingInfo:
 
 def save_checkpoint(path: str | os.PathLike, model: GripperNet, info: TrainingInfo) -> Path:
     """Atomic write (temp file + os.replace): a killed run never leaves a truncated checkpoint."""
-    path = Path(path)
     config = asdict(model.config)
     config["channels"] = list(config["channels"])
     payload = {
@@ -125,16 +125,7 @@ def save_checkpoint(path: str | os.PathLike, model: GripperNet, info: TrainingIn
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "training": asdict(info),
     }
-    buffer = io.BytesIO()  # a file object, so the archive's inner name does not depend on the path
-    torch.save(payload, buffer)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_bytes(buffer.getvalue())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return torch_save_atomic(path, payload)
 
 
 def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[GripperNet, TrainingInfo]:
