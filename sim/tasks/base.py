@@ -17,7 +17,7 @@ import numpy as np
 
 from stick_data import pose
 
-from ..scene import MJCFParts, add_room
+from ..scene import MJCFParts, add_room, vec
 
 FINGERTIP_REACH = 0.235  # metres from W's origin to the middle of the fingertip pads (as on the SG3)
 
@@ -93,6 +93,26 @@ class Task(abc.ABC):
         return None
 
     # ---- shared
+    # Every fixture has a frame: ``origin`` (front-centre at the floor) and ``yaw`` about z, set by
+    # ``sample``; x lateral, y into the fixture, z up.
+    origin: np.ndarray
+    yaw: float
+
+    def fixture_rotation(self) -> np.ndarray:
+        return pose.rotvec_to_matrix(np.array([0.0, 0.0, self.yaw]))
+
+    def to_world(self, p) -> np.ndarray:
+        """A point given in the fixture frame, in world coordinates."""
+        return self.origin + self.fixture_rotation() @ np.asarray(p, dtype=float)
+
+    def inward(self) -> np.ndarray:
+        """The fixture frame's y axis: from the user into the fixture (horizontal, unit)."""
+        return self.fixture_rotation()[:, 1]
+
+    def fixture_placement(self) -> str:
+        """MJCF ``pos`` and ``quat`` attributes of the fixture's root body."""
+        return f'pos="{vec(self.origin)}" quat="{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}"'
+
     @property
     def approach_direction(self) -> np.ndarray:
         """Unit horizontal vector from the user toward the fixture."""

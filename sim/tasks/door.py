@@ -26,12 +26,6 @@ class DoorOpen(Task):
         self.handle_rgb = rng.uniform(0.05, 0.35, 3)
         self.width = 0.40  # door width; the hinge is on the left edge seen from the front
 
-    def _rot(self) -> np.ndarray:
-        return pose.rotvec_to_matrix(np.array([0.0, 0.0, self.yaw]))
-
-    def _world(self, p) -> np.ndarray:
-        return self.origin + self._rot() @ np.asarray(p, dtype=float)
-
     @property
     def _hinge_local(self) -> np.ndarray:
         return np.array([-self.width / 2, 0.0, 0.0])
@@ -42,14 +36,13 @@ class DoorOpen(Task):
 
     def add_fixture(self, parts: MJCFParts) -> None:
         w, d, h = self.width / 2 + 0.01, 0.22, self.height
-        quat = f"{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}"
         hx, hy, hz = self._handle_local
         parts.assets += [
             f'    <material name="cabinet_mat" rgba="{rgba(self.body_rgb)}"/>',
             f'    <material name="door_mat" rgba="{rgba(self.door_rgb)}"/>',
             f'    <material name="handle_mat" rgba="{rgba(self.handle_rgb)}" specular="0.6"/>',
         ]
-        parts.worldbody.append(f"""    <body name="cabinet" pos="{vec(self.origin)}" quat="{quat}">
+        parts.worldbody.append(f"""    <body name="cabinet" {self.fixture_placement()}>
       <geom type="box" pos="0 {d} {h - 0.01}" size="{w} {d} 0.01" material="cabinet_mat"/>
       <geom type="box" pos="0 {d} 0.03" size="{w} {d} 0.03" material="cabinet_mat"/>
       <geom type="box" pos="{-w + 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
@@ -68,8 +61,8 @@ class DoorOpen(Task):
         """W pose holding the handle with the door opened by ``angle``."""
         swing = pose.rotvec_to_matrix(np.array([0.0, 0.0, -angle]))
         handle = self._hinge_local + swing @ (self._handle_local - self._hinge_local)
-        inward = self._rot() @ swing @ np.array([0.0, 1.0, 0.0])
-        return facing_pose(self._world(handle), inward, roll=np.pi / 2)
+        inward = self.fixture_rotation() @ swing @ np.array([0.0, 1.0, 0.0])
+        return facing_pose(self.to_world(handle), inward, roll=np.pi / 2)
 
     def grasp_pose(self) -> np.ndarray:
         return self._grasp_at(0.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from ..scene import MJCFParts, rgba, vec
+from ..scene import MJCFParts, rgba
 from .base import Segment, Task, facing_pose, jitter, offset
 
 OPEN_SUCCESS = 0.10  # metres
@@ -24,25 +24,19 @@ class DrawerOpen(Task):
         self.handle_rgb = rng.uniform(0.05, 0.35, 3)
         self.initial_open = 0.0  # metres; DrawerClose starts open
 
-    # cabinet frame: x lateral, y into the cabinet (front face at y = 0), z up
-    def _world(self, p) -> np.ndarray:
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
-        return self.origin + np.array([c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]])
-
     @property
     def _handle_local(self) -> np.ndarray:
         return np.array([0.0, -0.045, self.height - 0.09])
 
     def add_fixture(self, parts: MJCFParts) -> None:
         w, d, h = 0.25, 0.22, self.height  # half width, half depth, height
-        quat = f"{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}"
         hz = self.height - 0.09
         parts.assets += [
             f'    <material name="cabinet_mat" rgba="{rgba(self.body_rgb)}"/>',
             f'    <material name="drawer_mat" rgba="{rgba(self.front_rgb)}"/>',
             f'    <material name="handle_mat" rgba="{rgba(self.handle_rgb)}" specular="0.6"/>',
         ]
-        parts.worldbody.append(f"""    <body name="cabinet" pos="{vec(self.origin)}" quat="{quat}">
+        parts.worldbody.append(f"""    <body name="cabinet" {self.fixture_placement()}>
       <geom type="box" pos="0 {d} {h - 0.01}" size="{w} {d} 0.01" material="cabinet_mat"/>
       <geom type="box" pos="0 {d} {(h - 0.19) / 2}" size="{w} {d} {(h - 0.19) / 2}" material="cabinet_mat"/>
       <geom type="box" pos="{-w + 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
@@ -62,11 +56,7 @@ class DrawerOpen(Task):
     </body>""")
 
     def grasp_pose(self) -> np.ndarray:
-        return facing_pose(self._world(self._handle_local - [0.0, self.initial_open, 0.0]), self._inward)
-
-    @property
-    def _inward(self) -> np.ndarray:
-        return self._world(np.array([0.0, 1.0, 0.0])) - self._world(np.zeros(3))
+        return facing_pose(self.to_world(self._handle_local - [0.0, self.initial_open, 0.0]), self.inward())
 
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
         g = jitter(self.grasp_pose(), rng, 0.003)

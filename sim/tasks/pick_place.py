@@ -6,8 +6,6 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from stick_data import pose
-
 from ..scene import MJCFParts, rgba, vec
 from .base import Segment, Task, facing_pose, jitter, offset
 
@@ -28,16 +26,9 @@ class PickPlace(Task):
         self.bin_local = np.array([rng.uniform(0.10, 0.16), rng.uniform(0.12, 0.16), 0.0])
         self.table_rgb, self.block_rgb, self.bin_rgb = (rng.uniform(0.15, 0.95, 3) for _ in range(3))
 
-    def _rot(self) -> np.ndarray:
-        return pose.rotvec_to_matrix(np.array([0.0, 0.0, self.yaw]))
-
-    def _world(self, p) -> np.ndarray:
-        return self.origin + self._rot() @ np.asarray(p, dtype=float)
-
     def add_fixture(self, parts: MJCFParts) -> None:
         h = self.table_height
-        quat = f"{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}"
-        block = self._world(self.block_local + [0.0, 0.0, h + BLOCK_HALF[2] + 0.001])
+        block = self.to_world(self.block_local + [0.0, 0.0, h + BLOCK_HALF[2] + 0.001])
         bx, by = self.bin_local[:2]
         wall = BIN_INNER + BIN_WALL
         parts.assets += [
@@ -45,7 +36,7 @@ class PickPlace(Task):
             f'    <material name="block_mat" rgba="{rgba(self.block_rgb)}"/>',
             f'    <material name="bin_mat" rgba="{rgba(self.bin_rgb)}"/>',
         ]
-        parts.worldbody.append(f"""    <body name="table" pos="{vec(self.origin)}" quat="{quat}">
+        parts.worldbody.append(f"""    <body name="table" {self.fixture_placement()}>
       <geom name="table_top" type="box" pos="0 0.2 {h - 0.015}" size="0.4 0.2 0.015" material="table_mat"/>
       <geom type="box" pos="0 0.2 {(h - 0.03) / 2}" size="0.35 0.15 {(h - 0.03) / 2}" material="table_mat"/>
       <body name="bin" pos="{bx} {by} {h}">
@@ -56,25 +47,22 @@ class PickPlace(Task):
         <geom type="box" pos="{-wall + BIN_WALL / 2:.4f} 0 {BIN_HEIGHT / 2}" size="{BIN_WALL / 2} {wall} {BIN_HEIGHT / 2}" material="bin_mat"/>
       </body>
     </body>
-    <body name="block" pos="{vec(block)}" quat="{quat}">
+    <body name="block" pos="{vec(block)}" quat="{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}">
       <freejoint name="block_free"/>
       <geom name="block" type="box" size="{vec(BLOCK_HALF)}" material="block_mat" mass="0.1" friction="1.2"/>
     </body>""")
 
-    def _inward(self) -> np.ndarray:
-        return self._rot() @ np.array([0.0, 1.0, 0.0])
-
     def grasp_pose(self) -> np.ndarray:
         """Fingers closing sideways around the block, a little above its middle."""
         centre = self.block_local + [0.0, 0.0, self.table_height + BLOCK_HALF[2] + 0.01]
-        return facing_pose(self._world(centre), self._inward(), roll=np.pi / 2)
+        return facing_pose(self.to_world(centre), self.inward(), roll=np.pi / 2)
 
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
         g = jitter(self.grasp_pose(), rng, 0.003)
         z = g[:3, 2]
         up = np.array([0.0, 0.0, 1.0])
         lift = BIN_HEIGHT + 0.05
-        over_bin = offset(g, self._rot() @ (self.bin_local - self.block_local) + lift * up)
+        over_bin = offset(g, self.fixture_rotation() @ (self.bin_local - self.block_local) + lift * up)
         drop = offset(over_bin, -0.02 * up)
         speed = rng.uniform(0.9, 1.1)
         return [
@@ -91,7 +79,7 @@ class PickPlace(Task):
     def block_in_bin(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         block = data.xpos[model.body("block").id]
         bin_pos = data.xpos[model.body("bin").id]
-        local = self._rot().T @ (block - bin_pos)
+        local = self.fixture_rotation().T @ (block - bin_pos)
         inside = np.all(np.abs(local[:2]) < BIN_INNER - 0.01)
         return bool(inside and local[2] < BIN_HEIGHT)
 

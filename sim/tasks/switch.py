@@ -5,9 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from stick_data import pose
-
-from ..scene import MJCFParts, rgba, vec
+from ..scene import MJCFParts, rgba
 from .base import Segment, Task, facing_pose, jitter, offset
 
 OFF, ON = 0.25, -0.25  # rocker angles (radians); positive: the top half sticks out
@@ -27,18 +25,14 @@ class SwitchPress(Task):
         self.panel_rgb, self.plate_rgb = rng.uniform(0.3, 0.9, 3), rng.uniform(0.6, 1.0, 3)
         self.rocker_rgb = rng.uniform(0.4, 1.0, 3)
 
-    def _world(self, p) -> np.ndarray:
-        return self.origin + pose.rotvec_to_matrix(np.array([0.0, 0.0, self.yaw])) @ np.asarray(p, dtype=float)
-
     def add_fixture(self, parts: MJCFParts) -> None:
         h = self.height
-        quat = f"{np.cos(self.yaw / 2):.6f} 0 0 {np.sin(self.yaw / 2):.6f}"
         parts.assets += [
             f'    <material name="panel_mat" rgba="{rgba(self.panel_rgb)}"/>',
             f'    <material name="plate_mat" rgba="{rgba(self.plate_rgb)}"/>',
             f'    <material name="rocker_mat" rgba="{rgba(self.rocker_rgb)}"/>',
         ]
-        parts.worldbody.append(f"""    <body name="switch_panel" pos="{vec(self.origin)}" quat="{quat}">
+        parts.worldbody.append(f"""    <body name="switch_panel" {self.fixture_placement()}>
       <geom type="box" pos="0 0.05 0.65" size="0.25 0.05 0.65" material="panel_mat"/>
       <geom name="switch_plate" type="box" pos="0 -0.003 {h}" size="0.045 0.003 0.065" material="plate_mat"/>
       <body name="rocker" pos="0 {HINGE_Y} {h}">
@@ -50,14 +44,11 @@ class SwitchPress(Task):
     def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         data.qpos[model.joint("rocker_hinge").qposadr[0]] = OFF
 
-    def _inward(self) -> np.ndarray:
-        return self._world(np.array([0.0, 1.0, 0.0])) - self._world(np.zeros(3))
-
     def grasp_pose(self) -> np.ndarray:
         """Closed fingertips touching the rocker's upper half where it ends up when on."""
         front_on = HINGE_Y - 0.006 * np.cos(ON) - 0.02 * np.sin(ON)
         target = np.array([0.0, front_on - PAD_HALF + 0.006, self.height + 0.02])
-        return facing_pose(self._world(target), self._inward())
+        return facing_pose(self.to_world(target), self.inward())
 
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
         g = jitter(self.grasp_pose(), rng, 0.002)
