@@ -149,3 +149,15 @@ def test_non_finite_goal_is_rejected(kin):
     goal[0, 3] = np.nan
     with pytest.raises(ValueError, match="finite"):
         kin.ik(goal, StretchJointState())
+
+
+def test_cli_writes_the_urdf(tmp_path):
+    import yourdfpy
+
+    from robot_server.cli import main
+
+    out = tmp_path / "urdf" / "stretch_iphone.urdf"
+    assert main(["urdf", "--out", str(out)]) == 0
+    robot = yourdfpy.URDF.load(str(out), build_scene_graph=False, load_meshes=False).robot
+    names = {j.name for j in robot.joints}
+    assert {"joint_base_x", "joint_iphone"} <= names
