@@ -85,3 +85,15 @@ def add_room(parts: MJCFParts, rng: np.random.Generator, shadows: bool = True) -
         f'castshadow="{"true" if shadows else "false"}"/>',
         '    <light name="fill" pos="0 -1.5 2" dir="0 1 -0.5" diffuse="0.25 0.25 0.25" castshadow="false"/>',
     ]
+
+
+def cabinet_shell(w: float, d: float, h: float, bottom: float, material: str = "cabinet_mat") -> str:
+    """The open-fronted carcass of a cabinet (front face at y = 0): top, a solid bottom block of
+    height ``bottom``, two sides and the back; ``w``/``d`` are half width and half depth."""
+    return "\n".join([
+        f'      <geom type="box" pos="0 {d} {h - 0.01}" size="{w} {d} 0.01" material="{material}"/>',
+        f'      <geom type="box" pos="0 {d} {bottom / 2}" size="{w} {d} {bottom / 2}" material="{material}"/>',
+        f'      <geom type="box" pos="{-w + 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="{material}"/>',
+        f'      <geom type="box" pos="{w - 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="{material}"/>',
+        f'      <geom type="box" pos="0 {2 * d - 0.01} {h / 2}" size="{w} 0.01 {h / 2}" material="{material}"/>',
+    ])  # fmt: skip

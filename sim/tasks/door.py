@@ -7,7 +7,7 @@ import numpy as np
 
 from stick_data import pose
 
-from ..scene import MJCFParts, rgba, vec
+from ..scene import MJCFParts, cabinet_shell, rgba, vec
 from .base import Segment, Task, facing_pose, jitter, offset
 
 OPEN_SUCCESS = np.deg2rad(35.0)
@@ -43,11 +43,7 @@ class DoorOpen(Task):
             f'    <material name="handle_mat" rgba="{rgba(self.handle_rgb)}" specular="0.6"/>',
         ]
         parts.worldbody.append(f"""    <body name="cabinet" {self.fixture_placement()}>
-      <geom type="box" pos="0 {d} {h - 0.01}" size="{w} {d} 0.01" material="cabinet_mat"/>
-      <geom type="box" pos="0 {d} 0.03" size="{w} {d} 0.03" material="cabinet_mat"/>
-      <geom type="box" pos="{-w + 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
-      <geom type="box" pos="{w - 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
-      <geom type="box" pos="0 {2 * d - 0.01} {h / 2}" size="{w} 0.01 {h / 2}" material="cabinet_mat"/>
+{cabinet_shell(w, d, h, bottom=0.06)}
       <body name="door" pos="{vec(self._hinge_local)}">
         <joint name="door_hinge" type="hinge" axis="0 0 -1" range="0 1.7" damping="2" frictionloss="0.3"/>
         <geom name="door_panel" type="box" density="300" pos="{self.width / 2} -0.011 {h / 2 + 0.01}" size="{self.width / 2 - 0.003} 0.01 {h / 2 - 0.035}" material="door_mat"/>

@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from ..scene import MJCFParts, rgba
+from ..scene import MJCFParts, cabinet_shell, rgba
 from .base import Segment, Task, facing_pose, jitter, offset
 
 OPEN_SUCCESS = 0.10  # metres
@@ -30,18 +30,14 @@ class DrawerOpen(Task):
 
     def add_fixture(self, parts: MJCFParts) -> None:
         w, d, h = 0.25, 0.22, self.height  # half width, half depth, height
-        hz = self.height - 0.09
+        hz = self._handle_local[2]  # the drawer body sits at its handle's height
         parts.assets += [
             f'    <material name="cabinet_mat" rgba="{rgba(self.body_rgb)}"/>',
             f'    <material name="drawer_mat" rgba="{rgba(self.front_rgb)}"/>',
             f'    <material name="handle_mat" rgba="{rgba(self.handle_rgb)}" specular="0.6"/>',
         ]
         parts.worldbody.append(f"""    <body name="cabinet" {self.fixture_placement()}>
-      <geom type="box" pos="0 {d} {h - 0.01}" size="{w} {d} 0.01" material="cabinet_mat"/>
-      <geom type="box" pos="0 {d} {(h - 0.19) / 2}" size="{w} {d} {(h - 0.19) / 2}" material="cabinet_mat"/>
-      <geom type="box" pos="{-w + 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
-      <geom type="box" pos="{w - 0.01} {d} {h / 2}" size="0.01 {d} {h / 2}" material="cabinet_mat"/>
-      <geom type="box" pos="0 {2 * d - 0.01} {h / 2}" size="{w} 0.01 {h / 2}" material="cabinet_mat"/>
+{cabinet_shell(w, d, h, bottom=h - 0.19)}
       <body name="drawer" pos="0 0 {hz}">
         <joint name="drawer_slide" type="slide" axis="0 -1 0" range="0 0.35" damping="8" frictionloss="1.5"/>
         <geom name="drawer_front" type="box" pos="0 0.01 0" size="{w - 0.025} 0.01 0.065" material="drawer_mat"/>
