@@ -26,8 +26,7 @@ from .stretch import ROOT_BODY, StretchJointState, set_joint_positions, set_phys
 from .stretch.model import GRIPPER_RANGE
 
 PREFIX = "robot/"
-START_DISTANCE = 0.35  # metres from the grasp point, as the demo grid (Task.stick_starts)
-NOMINAL_ARM = 0.10  # arm extension at the evaluation starts: + START_DISTANCE stays within the 0.52 m reach
+NOMINAL_ARM = 0.05  # arm extension at the evaluation starts: leaves 0.47 m of the 0.52 m reach to go forward
 # (lateral via the base, height via the lift), metres from the grid centre; the demo grid uses
 # lateral multiples of 0.06 and heights of 0.04, so none of these coincide with a demo start.
 EVAL_STARTS: tuple[tuple[float, float], ...] = (
@@ -83,7 +82,8 @@ class StretchEnv:
     # -- placement
     def _placement(self) -> tuple[np.ndarray, StretchJointState]:
         """Base pose and the wrist angles that make W face the fixture as at the demo grid centre."""
-        centre = pose.make_transform(np.eye(3), -START_DISTANCE * self.task.approach_direction) @ self.task.grasp_pose()
+        centre = pose.make_transform(np.eye(3), -self.task.start_distance * self.task.approach_direction)
+        centre = centre @ self.task.grasp_pose()
         z_world = np.array([0.0, 0.0, 1.0])
         y_base = -self.task.approach_direction
         base_r = np.stack([np.cross(y_base, z_world), y_base, z_world], axis=1)
@@ -105,10 +105,12 @@ class StretchEnv:
                                  w.wrist_roll, w.gripper)  # fmt: skip
 
     # -- episode
-    def reset(self, start: int = 0) -> Observation | None:
+    def reset(self, start: int = 0, joints: StretchJointState | None = None) -> Observation | None:
+        """Fixture and robot back to evaluation start ``start``, or to ``joints`` when given (e.g. the
+        state that puts the camera where a demonstration began)."""
         mujoco.mj_resetData(self.model, self.data)
         self.task.initialize(self.model, self.data)
-        set_joint_positions(self.model, self.data, self.start_state(start), PREFIX)
+        set_joint_positions(self.model, self.data, joints or self.start_state(start), PREFIX)
         mujoco.mj_step(self.model, self.data, nstep=30)  # settle contacts
         self._t0 = self.data.time
         return self.observe() if self.camera is not None else None

@@ -18,7 +18,7 @@ from hardware import DOBBE_MOUNT
 from stick_data import pose
 
 from . import tasks
-from .robot_env import EVAL_STARTS, START_DISTANCE
+from .robot_env import EVAL_STARTS
 from .stick import FPS, StickSim, min_jerk
 
 
@@ -39,7 +39,7 @@ def stick_eval_start(task: tasks.Task, i: int) -> np.ndarray:
     lateral_axis = np.cross(np.array([0.0, 0.0, 1.0]), a)  # as Task.stick_starts
     u, v = EVAL_STARTS[i % len(EVAL_STARTS)]
     out = g.copy()
-    out[:3, 3] += -START_DISTANCE * a + u * lateral_axis + np.array([0.0, 0.0, v])
+    out[:3, 3] += -task.start_distance * a + u * lateral_axis + np.array([0.0, 0.0, v])
     return out
 
 

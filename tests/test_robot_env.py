@@ -8,7 +8,7 @@ import pytest
 
 from hardware import DOBBE_MOUNT
 from sim import tasks
-from sim.robot_env import EVAL_STARTS, PREFIX, START_DISTANCE, StretchEnv
+from sim.robot_env import EVAL_STARTS, PREFIX, StretchEnv
 from stick_data import pose
 
 
@@ -21,7 +21,8 @@ def env():
 @pytest.mark.parametrize("name", tasks.names())
 def test_evaluation_starts_face_the_fixture_like_the_demos(name):
     with StretchEnv(name, seed=1, render=False) as e:
-        centre = pose.make_transform(np.eye(3), -START_DISTANCE * e.task.approach_direction) @ e.task.grasp_pose()
+        centre = pose.make_transform(np.eye(3), -e.task.start_distance * e.task.approach_direction)
+        centre = centre @ e.task.grasp_pose()
         lateral_axis = e.base_pose[:3, 0]
         for i, (lateral, height) in enumerate(EVAL_STARTS):
             e.reset(i)
@@ -79,8 +80,8 @@ def test_the_simulated_stretch_can_open_the_drawer_from_every_start():
             e.reset(i)
             j = e.joints()
             assert e.command({"base_x": j.base_x - lateral, "lift": j.lift - height}).reached
-            assert e.command({"arm": j.arm + START_DISTANCE}).reached
+            assert e.command({"arm": j.arm + e.task.start_distance}).reached
             e.command({"gripper": -0.1})
-            assert e.command({"arm": j.arm + START_DISTANCE - 0.2}).reached
+            assert e.command({"arm": j.arm + e.task.start_distance - 0.2}).reached
             e.command({"gripper": 0.3})
             assert e.success(), f"start {i}: drawer opened {e.task.opening(e.model, e.data):.3f} m"

@@ -60,6 +60,9 @@ class Task(abc.ABC):
 
     name: ClassVar[str]
     description: ClassVar[str]
+    # Metres in front of the grasp point where demonstrations (the grid) and evaluations start. The robot
+    # reaches forward only with its arm (0.52 m), so start distance + the task's forward travel must fit.
+    start_distance: ClassVar[float] = 0.35
 
     def __init__(self, seed: int = 0, shadows: bool = True):
         self.seed = seed
@@ -124,10 +127,11 @@ class Task(abc.ABC):
         self.add_fixture(parts)
         return parts
 
-    def stick_starts(self, grid: tuple[int, int] = (5, 5), distance: float = 0.35,
+    def stick_starts(self, grid: tuple[int, int] = (5, 5), distance: float | None = None,
                      width: float = 0.24, height: float = 0.16) -> list[np.ndarray]:  # fmt: skip
-        """Demo start poses on a lateral x vertical grid at ``distance`` in front of the grasp
-        point, row by row (the paper's 5x5 grid of starts)."""
+        """Demo start poses on a lateral x vertical grid at ``distance`` (default ``start_distance``) in
+        front of the grasp point, row by row (the paper's 5x5 grid of starts)."""
+        distance = self.start_distance if distance is None else distance
         g = self.grasp_pose()
         z = g[:3, 2]
         lateral = np.cross(np.array([0.0, 0.0, 1.0]), z)

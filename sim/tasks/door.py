@@ -24,15 +24,17 @@ class DoorOpen(Task):
         self.height = rng.uniform(0.6, 0.85)
         self.body_rgb, self.door_rgb = rng.uniform(0.2, 0.9, 3), rng.uniform(0.2, 0.9, 3)
         self.handle_rgb = rng.uniform(0.05, 0.35, 3)
-        self.width = 0.40  # door width; the hinge is on the left edge seen from the front
+        self.width = 0.40  # door width
+        # The hinge is on the fixture's +x edge, so opening turns the wrist to positive yaw, where the dex
+        # wrist has room (the original's yaw limits are -0.4..1.7 rad: the other way stops at 23 degrees).
 
     @property
     def _hinge_local(self) -> np.ndarray:
-        return np.array([-self.width / 2, 0.0, 0.0])
+        return np.array([self.width / 2, 0.0, 0.0])
 
     @property
     def _handle_local(self) -> np.ndarray:
-        return np.array([self.width / 2 - 0.05, -0.045, self.height * 0.55])
+        return np.array([-(self.width / 2 - 0.05), -0.045, self.height * 0.55])
 
     def add_fixture(self, parts: MJCFParts) -> None:
         w, d, h = self.width / 2 + 0.01, 0.22, self.height
@@ -45,8 +47,8 @@ class DoorOpen(Task):
         parts.worldbody.append(f"""    <body name="cabinet" {self.fixture_placement()}>
 {cabinet_shell(w, d, h, bottom=0.06)}
       <body name="door" pos="{vec(self._hinge_local)}">
-        <joint name="door_hinge" type="hinge" axis="0 0 -1" range="0 1.7" damping="2" frictionloss="0.3"/>
-        <geom name="door_panel" type="box" density="300" pos="{self.width / 2} -0.011 {h / 2 + 0.01}" size="{self.width / 2 - 0.003} 0.01 {h / 2 - 0.035}" material="door_mat"/>
+        <joint name="door_hinge" type="hinge" axis="0 0 1" range="0 1.7" damping="2" frictionloss="0.3"/>
+        <geom name="door_panel" type="box" density="300" pos="{-self.width / 2} -0.011 {h / 2 + 0.01}" size="{self.width / 2 - 0.003} 0.01 {h / 2 - 0.035}" material="door_mat"/>
         <geom name="handle" type="capsule" fromto="{hx - self._hinge_local[0]} {hy} {hz - 0.07} {hx - self._hinge_local[0]} {hy} {hz + 0.07}" size="0.009" material="handle_mat" friction="1.5"/>
         <geom type="cylinder" fromto="{hx - self._hinge_local[0]} {hy} {hz - 0.06} {hx - self._hinge_local[0]} -0.02 {hz - 0.06}" size="0.006" material="handle_mat"/>
         <geom type="cylinder" fromto="{hx - self._hinge_local[0]} {hy} {hz + 0.06} {hx - self._hinge_local[0]} -0.02 {hz + 0.06}" size="0.006" material="handle_mat"/>
@@ -55,7 +57,7 @@ class DoorOpen(Task):
 
     def _grasp_at(self, angle: float) -> np.ndarray:
         """W pose holding the handle with the door opened by ``angle``."""
-        swing = pose.rotvec_to_matrix(np.array([0.0, 0.0, -angle]))
+        swing = pose.rotvec_to_matrix(np.array([0.0, 0.0, angle]))
         handle = self._hinge_local + swing @ (self._handle_local - self._hinge_local)
         inward = self.fixture_rotation() @ swing @ np.array([0.0, 1.0, 0.0])
         return facing_pose(self.to_world(handle), inward, roll=np.pi / 2)

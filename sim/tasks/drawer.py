@@ -80,10 +80,11 @@ CLOSED_SUCCESS = 0.03  # metres still open at most
 class DrawerClose(DrawerOpen):
     name = "drawer_close"
     description = "push an open drawer shut (<= 3 cm left open)"
+    start_distance = 0.25  # + the push (<= 0.19 m) within the arm's reach from the evaluation starts
 
     def sample(self, rng: np.random.Generator) -> None:
         super().sample(rng)
-        self.initial_open = rng.uniform(0.18, 0.26)
+        self.initial_open = rng.uniform(0.14, 0.18)
 
     def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         data.qpos[model.joint("drawer_slide").qposadr[0]] = self.initial_open

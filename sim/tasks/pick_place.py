@@ -11,7 +11,6 @@ from .base import Segment, Task, facing_pose, jitter, offset
 
 BLOCK_HALF = np.array([0.02, 0.02, 0.04])  # a 4 x 4 x 8 cm block
 BIN_INNER, BIN_WALL, BIN_HEIGHT = 0.065, 0.005, 0.06
-STICK_BODIES = ("stick", "finger_left", "finger_right")
 
 
 class PickPlace(Task):
@@ -84,11 +83,12 @@ class PickPlace(Task):
         return bool(inside and local[2] < BIN_HEIGHT)
 
     def released(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        """Nothing but the bin, the table and the room touches the block (not the Stick, not the robot)."""
         block = model.body("block").id
-        stick = {model.body(n).id for n in STICK_BODIES}
+        support = {0, model.body("bin").id, model.body("table").id}  # 0: the world body (floor, walls)
         for c in data.contact[: data.ncon]:
-            bodies = {model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]}
-            if block in bodies and bodies & stick:
+            a, b = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
+            if block in (a, b) and (b if a == block else a) not in support:
                 return False
         return True
 
