@@ -1,10 +1,16 @@
 """The simulated Stick: a free-floating gripper with the iPhone, driven by a scripted expert,
 recording genuine ``.r3d`` files through ``stick_data``'s writer.
 
-The gripper's wrist frame W is the Stretch's ``link_wrist_roll`` frame, the camera sits at
-``hardware.DOBBE_MOUNT`` in W and the fingertips where the SG3 gripper's are, so the camera
-sees the fingers as the robot's camera does (the reason Stick demos transfer to the robot).
-A mocap body pulls the gripper through a stiff weld, so contacts push back physically.
+The gripper's wrist frame W is the Stretch's ``link_wrist_roll`` frame and the camera sits at
+``hardware.DOBBE_MOUNT`` in W. The fingers are the robot's SG3 fingers, taken from the MuJoCo Stretch
+(``sim.stretch``, built from Hello Robot's URDF): the same finger and fingertip meshes, on hinges at the
+same pose in W with the same axes and ``GRIPPER_RANGE``. So the camera sees them exactly as the robot's
+camera sees its own (the real Stick's tips are made to match the robot's, which is why demos transfer);
+``tests/test_sim_stick.py`` compares finger pixels of both cameras. An opening o in [0, 1] is the finger
+angle ``o * GRIPPER_RANGE[1]``, and ``set_gripper`` commands angles over ``GRIPPER_CTRL_RANGE`` as the
+robot's gripper servo is commanded. Collision: the robot's fitted finger boxes, with ellipsoid pads (see
+``PAD_COLLISION``) and a stronger squeeze than the robot's. A mocap body pulls the gripper through a stiff
+weld, so contacts push back physically.
 """
 
 from __future__ import annotations
@@ -22,12 +28,25 @@ from stick_data.r3d import R3DWriter
 
 from .render import RGBDCamera, camera_to_world, intrinsics
 from .scene import MJCFParts, vec
+from .stretch import stretch_spec
+from .stretch.model import GRIPPER_CTRL_RANGE, GRIPPER_RANGE
 from .tasks import Segment, Task
 
 FPS = 30.0
 SUBSTEPS = 20  # physics steps per 30 fps frame (TIMESTEP = 1/600 s)
-FINGER_TRAVEL = 0.05  # metres each finger moves out from closed: opening 1.0 = 10 cm gap
-FINGER_SQUEEZE = 0.025  # a closed command aims this far past closure, so the grip presses (~40 N)
+SIDES = ("left", "right")
+# A hand squeezes the trigger harder than the robot's 2 N m gripper servo: at the pads (0.2 m from the
+# hinges) a closed command (GRIPPER_CTRL_RANGE[0], 0.1 rad past closure) presses with ~37 N.
+FINGER_KP = 75.0  # N m/rad
+FINGER_LIMIT_SOLREF = (0.005, 1.0)  # stiff closure limit: 6 N m into it overlaps the pads by < 1 mm
+# A small palm between the finger hinges (where the SG3 body is on the robot), out of the camera's view, so
+# it hides no more of the fingers than the robot's gripper body does; centre and half sizes in W, metres.
+PALM_POS, PALM_HALF = (0.0, 0.0, 0.04), (0.02, 0.015, 0.02)
+# The SG3 pads are rubber discs ~4 cm across. The robot's collision box fitted to each pad (same frame and half
+# sizes) has corners 6 mm outside the rubber that catch edges (a rocker switch's top edge, on the way back), so
+# the Stick's pads collide as the ellipsoid fitted to the same mesh (inscribed in that box).
+PAD_COLLISION = mujoco.mjtGeom.mjGEOM_ELLIPSOID
+_SG3 = "sg3/"  # name prefix of what is attached from the robot spec
 
 
 def _quat_wxyz(r: np.ndarray) -> str:
@@ -36,8 +55,8 @@ def _quat_wxyz(r: np.ndarray) -> str:
 
 
 def stick_parts(parts: MJCFParts, start: np.ndarray, fovy: float, mount: IPhoneMount = DOBBE_MOUNT) -> None:
-    """Add the Stick (gripper, fingers, phone camera) and its mocap handle at ``start`` (W pose).
-    ``fovy``: the iPhone camera's vertical field of view for the render size (``iphone_fovy``)."""
+    """Add the Stick's body (pole, palm, phone, camera; fingers come from ``stick_spec``) and its mocap handle
+    at ``start`` (W pose). ``fovy``: the iPhone camera's vertical field of view for the render size."""
     cam = mount.transform()
     phone_centre = cam @ np.array([*phone_body_centre(), 1.0])  # the phone extends behind the lens
     half = [s / 2 for s in IPHONE_SIZE]
@@ -46,30 +65,64 @@ def stick_parts(parts: MJCFParts, start: np.ndarray, fovy: float, mount: IPhoneM
     <body name="stick" pos="{p}" quat="{q}" gravcomp="1">
       <freejoint name="stick_free"/>
       <inertial pos="0 0 0.12" mass="0.6" diaginertia="0.004 0.004 0.002"/>
-      <geom name="stick_pole" type="capsule" fromto="0 0 -0.5 0 0 0.1" size="0.011" rgba="0.55 0.55 0.58 1" contype="0" conaffinity="0"/>
-      <geom name="stick_palm" type="box" pos="0 0 0.16" size="0.03 0.014 0.028" rgba="0.12 0.12 0.13 1"/>
+      <geom name="stick_pole" type="capsule" fromto="0 0 -0.5 0 0 0.02" size="0.011" rgba="0.55 0.55 0.58 1" contype="0" conaffinity="0"/>
+      <geom name="stick_palm" type="box" pos="{vec(PALM_POS)}" size="{vec(PALM_HALF)}" rgba="0.12 0.12 0.13 1"/>
       <geom name="phone" type="box" pos="{vec(phone_centre[:3])}" quat="{_quat_wxyz(cam[:3, :3])}" size="{vec(half)}" rgba="0.05 0.05 0.06 1" contype="0" conaffinity="0"/>
       <camera name="iphone" pos="{vec(cam[:3, 3])}" quat="{_quat_wxyz(cam[:3, :3])}" fovy="{fovy:.4f}"/>
-      <body name="finger_left" pos="0.004 0 0.19" gravcomp="1">
-        <joint name="finger_left" type="slide" axis="1 0 0" range="0 {FINGER_TRAVEL}" damping="5" armature="0.01"/>
-        <geom type="box" pos="0.004 0 0.02" size="0.004 0.012 0.024" rgba="0.15 0.15 0.16 1" friction="1.5"/>
-        <geom name="tip_left" type="box" pos="0.003 0 0.048" size="0.005 0.012 0.007" rgba="0.75 0.35 0.2 1" friction="1.5"/>
-      </body>
-      <body name="finger_right" pos="-0.004 0 0.19" gravcomp="1">
-        <joint name="finger_right" type="slide" axis="-1 0 0" range="0 {FINGER_TRAVEL}" damping="5" armature="0.01"/>
-        <geom type="box" pos="-0.004 0 0.02" size="0.004 0.012 0.024" rgba="0.15 0.15 0.16 1" friction="1.5"/>
-        <geom name="tip_right" type="box" pos="-0.003 0 0.048" size="0.005 0.012 0.007" rgba="0.75 0.35 0.2 1" friction="1.5"/>
-      </body>
     </body>""")
     parts.equality.append('    <weld body1="stick_target" body2="stick" relpose="0 0 0 1 0 0 0" solref="0.01 1"/>')
-    parts.contact += [
-        '    <exclude body1="stick" body2="finger_left"/>',
-        '    <exclude body1="stick" body2="finger_right"/>',
-    ]
-    for side in ("left", "right"):
-        parts.actuators.append(
-            f'    <position name="finger_{side}" joint="finger_{side}" kp="1500" kv="20" ctrlrange="{-FINGER_SQUEEZE} {FINGER_TRAVEL}"/>'
-        )
+
+
+def stick_spec(parts: MJCFParts, start: np.ndarray, fovy: float, mount: IPhoneMount = DOBBE_MOUNT,
+               name: str = "stick") -> mujoco.MjSpec:  # fmt: skip
+    """The scene of ``parts`` with the Stick at ``start``, its fingers the SG3's (see ``attach_sg3_fingers``)."""
+    stick_parts(parts, start, fovy, mount)
+    spec = mujoco.MjSpec.from_string(parts.xml(name))
+    attach_sg3_fingers(spec, spec.body("stick"))
+    return spec
+
+
+def attach_sg3_fingers(spec: mujoco.MjSpec, body: mujoco.MjsBody) -> None:
+    """Mount the Stretch's SG3 finger bodies on ``body`` (a W frame) at their pose on ``link_wrist_roll``.
+
+    They are taken from ``sim.stretch.stretch_spec()``, so the meshes, hinge axes, ``GRIPPER_RANGE`` limits
+    and finger collision boxes are the robot's (the pads become ``PAD_COLLISION``). Bodies and joints are
+    renamed ``finger_{side}``; each finger gets its own position actuator over ``GRIPPER_CTRL_RANGE`` (a hand
+    squeezes harder than the robot's 2 N m servo, and the fingers close independently around an object).
+    """
+    robot = stretch_spec()
+    for element in [*robot.actuators, *robot.equalities, *robot.tendons]:  # only the bodies are wanted
+        robot.delete(element)
+    for side in SIDES:
+        finger = robot.body(f"link_gripper_finger_{side}")
+        pos, quat = _frame_pose(finger)  # fused into link_wrist_roll, the finger sits in a frame of it
+        body.add_frame(pos=pos, quat=quat).attach_body(finger, _SG3, "")
+        spec.body(f"{_SG3}link_gripper_finger_{side}").name = f"finger_{side}"
+        joint = spec.joint(f"{_SG3}joint_gripper_finger_{side}")
+        joint.name = f"finger_{side}"
+        joint.solref_limit = FINGER_LIMIT_SOLREF  # a squeeze in free space stops where the pads touch
+        for geom in spec.body(f"finger_{side}").geoms:
+            if geom.contype and "fingertip" in geom.meshname:
+                geom.type = PAD_COLLISION
+        spec.add_exclude(bodyname1=body.name, bodyname2=f"finger_{side}")
+        act = spec.add_actuator(name=f"finger_{side}", target=f"finger_{side}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=FINGER_KP, dampratio=1.0)
+        act.ctrlrange, act.ctrllimited = GRIPPER_CTRL_RANGE, True
+    used = {geom.meshname for geom in spec.geoms}
+    for mesh in list(spec.meshes):  # attaching copies every robot mesh; compile only the fingers'
+        if mesh.name.startswith(_SG3) and mesh.name not in used:
+            spec.delete(mesh)
+
+
+def _frame_pose(body: mujoco.MjsBody) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (pos, wxyz quat) in its parent body of the chain of frames that ``body`` sits in."""
+    pos, quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+    frame = body.frame
+    while frame is not None:
+        outer_pos, outer_quat = np.zeros(3), np.zeros(4)
+        mujoco.mju_mulPose(outer_pos, outer_quat, np.asarray(frame.pos), np.asarray(frame.quat), pos, quat)
+        pos, quat, frame = outer_pos, outer_quat, frame.frame
+    return pos, quat
 
 
 def add_depth_faults(depth: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -98,6 +151,14 @@ def min_jerk(s: float) -> float:
     return s**3 * (10 - 15 * s + 6 * s * s)
 
 
+def gripper_command(opening: float) -> float:
+    """Finger angle command (rad) for a Stick gripper command in [0, 1]: linear over the robot's
+    ``GRIPPER_CTRL_RANGE``, so 1 is fully open and 0 aims past closure (a grasp presses)."""
+    g = float(np.clip(opening, 0.0, 1.0))
+    lo, hi = GRIPPER_CTRL_RANGE
+    return lo + g * (hi - lo)
+
+
 @dataclass
 class DemoResult:
     success: bool
@@ -113,16 +174,14 @@ class StickSim:
     def __init__(self, task: Task, start: np.ndarray, rgb_size: tuple[int, int] = (640, 480),
                  depth_size: tuple[int, int] = (256, 192), render: bool = True):  # fmt: skip
         self.task = task
-        parts = task.parts()
-        stick_parts(parts, start, iphone_fovy(*rgb_size))
-        self.model = mujoco.MjModel.from_xml_string(parts.xml(f"{task.name}_stick"))
+        self.model = stick_spec(task.parts(), start, iphone_fovy(*rgb_size), name=f"{task.name}_stick").compile()
         self.data = mujoco.MjData(self.model)
         self._mocap = self.model.body("stick_target").mocapid[0]
-        self._fingers = [self.model.actuator(f"finger_{s}").id for s in ("left", "right")]
-        self._finger_q = [self.model.joint(f"finger_{s}").qposadr[0] for s in ("left", "right")]
+        self._fingers = [self.model.actuator(f"finger_{s}").id for s in SIDES]
+        self._finger_q = [self.model.joint(f"finger_{s}").qposadr[0] for s in SIDES]
         self.set_gripper(1.0)
         for i in self._finger_q:
-            self.data.qpos[i] = FINGER_TRAVEL
+            self.data.qpos[i] = GRIPPER_RANGE[1]
         task.initialize(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
         self.rgb_size, self.depth_size = rgb_size, depth_size
@@ -138,13 +197,14 @@ class StickSim:
         self.data.mocap_quat[self._mocap] = (w, x, y, z)
 
     def set_gripper(self, opening: float) -> None:
-        g = float(np.clip(opening, 0.0, 1.0))
-        self.data.ctrl[self._fingers] = g * FINGER_TRAVEL - (1.0 - g) * FINGER_SQUEEZE
+        """Command both fingers: ``gripper_command(opening)`` rad, as the robot's ``gripper`` servo target."""
+        self.data.ctrl[self._fingers] = gripper_command(opening)
 
     def gripper_opening(self) -> float:
-        """Measured opening in [0, 1] (the ground truth recorded under metadata ``gripper``)."""
-        q = self.data.qpos[self._finger_q]
-        return float(np.clip(q.sum() / (2 * FINGER_TRAVEL), 0.0, 1.0))
+        """Measured opening in [0, 1]: the mean finger angle over ``GRIPPER_RANGE`` (the ground truth recorded
+        under metadata ``gripper``; the robot's finger joint at ``opening * GRIPPER_RANGE[1]`` looks the same)."""
+        q = float(np.mean(self.data.qpos[self._finger_q]))
+        return float(np.clip((q - GRIPPER_RANGE[0]) / (GRIPPER_RANGE[1] - GRIPPER_RANGE[0]), 0.0, 1.0))
 
     def stick_pose(self) -> np.ndarray:
         b = self.model.body("stick").id

@@ -21,6 +21,7 @@ from stick_data.r3d import R3DReader
 from stick_data.trajectory import Trajectory
 
 SMALL = (160, 120)  # rendering cost grows with pixels; conventions do not depend on size
+RENDERED_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # MuJoCo draws groups 0-2; the SG3 collision boxes are in 3
 
 
 @pytest.mark.parametrize("name", tasks.names())
@@ -84,7 +85,7 @@ def test_depth_matches_ray_casting_through_the_intrinsics():
             ray_cam = np.array([(u - k[0, 2]) / k[0, 0], -(v - k[1, 2]) / k[1, 1], -1.0])  # camera looks along -z
             ray = c2w[:3, :3] @ ray_cam
             geom = np.zeros(1, np.int32)
-            dist = mujoco.mj_ray(m, d, c2w[:3, 3], ray / np.linalg.norm(ray), None, 1, -1, geom)
+            dist = mujoco.mj_ray(m, d, c2w[:3, 3], ray / np.linalg.norm(ray), RENDERED_GROUPS, 1, -1, geom)
             if dist < 0:
                 continue
             z = dist / np.linalg.norm(ray)  # z-depth: distance along the optical axis
@@ -139,3 +140,57 @@ def test_every_task_records_a_demo_that_converts_without_warnings(tmp_path):
                               workers=2, progress=False)  # fmt: skip
     assert [r.status for r in converted] == ["converted"] * len(jobs)
     assert all(r.warnings == [] for r in converted)
+
+
+def _finger_mask(model: mujoco.MjModel, data: mujoco.MjData, camera: str, bodies: list[str],
+                 size: tuple[int, int]) -> np.ndarray:  # fmt: skip
+    """Pixels of ``camera``'s view where one of ``bodies``' geoms is the nearest surface."""
+    geoms = np.flatnonzero(np.isin(model.geom_bodyid, [model.body(b).id for b in bodies]))
+    with mujoco.Renderer(model, height=size[1], width=size[0]) as r:
+        r.enable_segmentation_rendering()
+        r.update_scene(data, camera=camera)
+        seg = r.render()
+    return (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[..., 0], geoms)
+
+
+def _in_camera(model: mujoco.MjModel, data: mujoco.MjData, camera: str, bodies: list[str]) -> np.ndarray:
+    """(n, 4, 4) poses of ``bodies`` in ``camera``'s frame."""
+    c2w = pose.invert_transform(camera_to_world(model, data, camera))
+    return np.stack([c2w @ pose.make_transform(data.xmat[model.body(b).id].reshape(3, 3), data.xpos[model.body(b).id])
+                     for b in bodies])  # fmt: skip
+
+
+def test_stick_fingers_look_like_the_robots_from_the_camera():
+    """The Stick's fingers are the SG3's: at the robot's wrist pose and the same gripper command they reach
+    the robot's finger angle, sit where the robot's are relative to the iPhone camera, and cover the same
+    pixels (IoU >= 0.9; the robot's gripper body hides a little more of the finger roots than the palm)."""
+    from sim.robot_env import PREFIX, StretchEnv
+    from sim.stick import gripper_command
+
+    size = (320, 240)
+    env = StretchEnv("drawer_open", seed=0, rgb_size=size, shadows=False, render=False)
+    w = env.wrist_pose()
+    stick = StickSim(env.task, w, rgb_size=size, render=False)
+    robot_fingers = [PREFIX + "link_gripper_finger_left", PREFIX + "link_gripper_finger_right"]
+    stick_fingers = ["finger_left", "finger_right"]
+    ious = []
+    for opening in (1.0, 0.5, 0.0):
+        env.command({"gripper": gripper_command(opening)})
+        stick.set_gripper(opening)
+        for _ in range(20):
+            stick.set_target(w)
+            stick.step_frame()
+        robot_q = env.joints().gripper
+        assert [stick.data.joint(f).qpos[0] for f in stick_fingers] == pytest.approx([robot_q] * 2, abs=0.01)
+        assert stick.gripper_opening() == pytest.approx(max(robot_q, 0.0) / 0.3, abs=0.03)
+        np.testing.assert_allclose(
+            _in_camera(stick.model, stick.data, "iphone", stick_fingers),
+            _in_camera(env.model, env.data, PREFIX + "iphone", robot_fingers),
+            atol=2e-3,
+        )  # fmt: skip  (the Stick's weld and finger servos give a little)
+        robot = _finger_mask(env.model, env.data, PREFIX + "iphone", robot_fingers, size)
+        sim_stick = _finger_mask(stick.model, stick.data, "iphone", stick_fingers, size)
+        assert robot.mean() > 0.01  # the fingers are in view
+        ious.append((robot & sim_stick).sum() / (robot | sim_stick).sum())
+    print("finger mask IoU (open, half, closed):", np.round(ious, 3))
+    assert min(ious) >= 0.9, ious
