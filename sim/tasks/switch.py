@@ -11,7 +11,7 @@ from .base import Segment, Task, facing_pose, jitter, offset
 OFF, ON = 0.25, -0.25  # rocker angles (radians); positive: the top half sticks out
 ON_SUCCESS = -0.15
 HINGE_Y = -0.022  # rocker hinge in front of the wall panel's face (y = 0)
-PAD_HALF = 0.007  # half thickness of the fingertip pads along the pointing direction
+PAD_HALF = 0.02  # half thickness of the fingertip pads along the pointing direction (the SG3 pads are 4 cm discs)
 
 
 class SwitchPress(Task):
