@@ -1,10 +1,22 @@
 """``policy.load(path)``: a trained checkpoint as an object that acts on raw camera frames,
-through exactly the preprocessing used in training."""
+through exactly the preprocessing used in training.
+
+``policy.load(path, backend="onnx")`` runs the same network with ONNX Runtime (about 2x faster than
+eager torch on 2 CPU threads, see ``bench/bench_infer.py``); preprocessing stays ``policy.preprocess``
+in torch. The network is exported once per checkpoint content into ``<checkpoint>.<hash>.onnx``
+beside it (atomically; a temporary folder if that one is read-only). Its actions equal the torch
+backend's within ``ONNX_TOLERANCE`` (relative to the action scale, tested). Needs the ``onnx`` and
+``onnxruntime`` packages.
+"""
 
 from __future__ import annotations
 
+import hashlib
 import os
+import tempfile
+import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -13,6 +25,13 @@ from . import checkpoint
 from .data import ActionStats
 from .models import VINN, BCPolicy, build_encoder
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
+
+BACKENDS = ("torch", "onnx")
+ONNX_THREADS = 2  # the robot's CPU budget (intra-op threads)
+ONNX_OPSET = 17
+# |onnx - torch| <= ONNX_TOLERANCE * (1 + |action|) per normalized action value, i.e. about 1e-4 of the
+# action scale (the per-axis std): float32 reassociation differences, no approximation.
+ONNX_TOLERANCE = 1e-4
 
 
 def build_model(method: str, model_cfg: dict) -> torch.nn.Module:
@@ -31,13 +50,14 @@ class Policy:
     ``[dx, dy, dz, rx, ry, rz, gripper]`` in metres, axis-angle radians and 0..1 (de-normalized)."""
 
     method: str
-    model: torch.nn.Module
+    model: torch.nn.Module | OnnxModel
     stats: ActionStats
     preprocess: PreprocessConfig
     gripper_threshold: float
     axis_change: str  # "landscape" | "portrait": the P the training labels used
     config: dict
     device: torch.device
+    backend: str = "torch"  # "onnx": ``model`` is an ``OnnxModel``
 
     @torch.inference_mode()
     def act(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
@@ -62,7 +82,81 @@ class Policy:
         return bool(action[6] < self.gripper_threshold)
 
 
-def load(path: str | os.PathLike, device: str | torch.device = "cpu") -> Policy:
+class OnnxModel:
+    """A BC network exported to ONNX and run by ONNX Runtime; called like the torch module it replaces:
+    ``(image (B, 3, S, S)[, depth16 (B, 16)]) -> normalized actions (B, 7)`` as tensors."""
+
+    def __init__(self, onnx_path: str | os.PathLike, threads: int = ONNX_THREADS) -> None:
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
+        self.path = Path(onnx_path)
+        self.session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+        self.inputs = [i.name for i in self.session.get_inputs()]
+
+    def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
+        feed = {
+            name: t.detach().cpu().float().contiguous().numpy() for name, t in zip(self.inputs, tensors, strict=True)
+        }
+        return torch.from_numpy(self.session.run(None, feed)[0])
+
+
+def export_onnx(model: torch.nn.Module, image_size: int, use_depth: bool, out: str | os.PathLike) -> Path:
+    """Export a BC network (batch dimension dynamic) to ``out``, atomically (a temporary file renamed into place)."""
+    out = Path(out)
+    args = (torch.zeros(1, 3, image_size, image_size),) + ((torch.zeros(1, 16),) if use_depth else ())
+    names = ["image", "depth16"][: len(args)]
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    os.close(fd)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer notes
+            torch.onnx.export(
+                model.cpu().eval(),
+                args,
+                tmp,
+                input_names=names,
+                output_names=["action"],
+                dynamic_axes={n: {0: "batch"} for n in [*names, "action"]},
+                opset_version=ONNX_OPSET,
+                dynamo=False,
+            )  # dynamo=False: the dynamo exporter needs onnxscript, not installed
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+def onnx_cache_path(checkpoint_path: str | os.PathLike) -> Path:
+    """``<checkpoint>.<first 16 hex of its SHA-256>.onnx`` beside it: a changed checkpoint gets a new export."""
+    path = Path(checkpoint_path)
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return path.with_name(f"{path.name}.{digest.hexdigest()[:16]}.onnx")
+
+
+def _onnx_model(path: Path, model: torch.nn.Module, pre: PreprocessConfig) -> OnnxModel:
+    target = onnx_cache_path(path)
+    if not target.is_file():
+        try:
+            export_onnx(model, pre.image_size, pre.use_depth, target)
+        except PermissionError:  # a read-only checkpoint folder: cache in the temporary folder instead
+            cache = Path(tempfile.gettempdir()) / "dobbe-onnx-cache"
+            cache.mkdir(exist_ok=True)
+            target = cache / target.name
+            if not target.is_file():
+                export_onnx(model, pre.image_size, pre.use_depth, target)
+    return OnnxModel(target)
+
+
+def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: str = "torch") -> Policy:
+    """A ``Policy`` from a checkpoint; ``backend="onnx"`` runs a BC network with ONNX Runtime on the CPU."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     payload = checkpoint.read(path, map_location=device)
     model = build_model(payload["method"], payload["config"]["model"])
     try:
@@ -70,13 +164,19 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu") -> Policy:
     except RuntimeError as e:
         raise ValueError(f"{path}: weights do not fit the configured model ({e})") from None
     model.to(device).eval()
+    pre = PreprocessConfig.from_dict(payload["preprocess"])
+    if backend == "onnx":
+        if payload["method"] != "bc":
+            raise ValueError(f"{path}: the onnx backend runs BC policies, not {payload['method']!r}")
+        model, device = _onnx_model(Path(path), model, pre), "cpu"
     return Policy(
         method=payload["method"],
         model=model,
         stats=ActionStats.from_dict(payload["stats"]),
-        preprocess=PreprocessConfig.from_dict(payload["preprocess"]),
+        preprocess=pre,
         gripper_threshold=float(payload["gripper_threshold"]),
         axis_change=payload["axis_change"],
         config=payload["config"],
         device=torch.device(device),
+        backend=backend,
     )
