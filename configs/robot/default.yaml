@@ -1,0 +1,49 @@
+# `robot-server run policy=CKPT robot=sim task=drawer_open episodes=10` (robot_server.runner).
+defaults:
+  - _self_
+
+policy: ???             # a policy-train checkpoint (best.pt / last.pt)
+robot: sim              # sim: the MuJoCo Stretch of `sim` | stretch: the real robot through stretch_body
+camera: auto            # auto (sim: the wrist render, stretch: record3d) | record3d | replay (camera_file)
+camera_file: null       # the .r3d played back when camera=replay
+camera_device: 0        # record3d: index of the connected iPhone
+task: drawer_open       # sim task (sim-stick tasks lists them); with the real robot: a label for the logs
+seed: 0                 # sim scene seed
+episodes: 10            # one per evaluation start, cycling through sim.robot_env.EVAL_STARTS
+first_start: 0
+interactive: false      # true: keyboard commands (home, start I, step, run N, stop, status, quit)
+gripper_threshold: null # null: the checkpoint's
+device: cpu             # where the policy runs (cpu | cuda)
+threads: 2              # torch CPU threads for inference
+rgb_size: [640, 480]    # sim camera render size (the iPhone's 4:3 landscape)
+
+remote:                 # run the policy on another computer (robot-server serve-policy there)
+  host: null            # null: in this process
+  port: 5555
+  timeout_s: 1.0        # no valid action within this -> the robot holds
+  # the token comes from $DOBBE_POLICY_TOKEN (never on the command line, where `ps` shows it)
+
+safety:                 # robot_server.safety.SafetyConfig
+  max_translation_m: 0.05
+  max_rotation_deg: 20.0
+  max_steps: 40
+  max_frame_age_s: 0.5
+  max_command_age_s: 2.0
+  max_ik_position_error_m: 0.01
+  max_ik_rotation_error_deg: 5.0
+  max_rejected_in_a_row: 3
+  move_timeout_s: 5.0
+
+stretch:                # robot=stretch only
+  home: {lift: 0.8, arm: 0.05, wrist_yaw: 0.0, wrist_pitch: 0.0, wrist_roll: 0.0, gripper: 0.3}
+  gripper_open_pct: 50.0
+
+record: true            # write every episode (.r3d + .json) under log_dir
+log_dir: runs/robot/${now:%Y-%m-%d_%H-%M-%S}
+
+hydra:
+  run:
+    dir: ${log_dir}
+  output_subdir: .hydra
+  job:
+    chdir: false

@@ -1,0 +1,1 @@
+"""Robot backends behind ``robot_server.interfaces.Robot``: ``sim`` (MuJoCo) and ``stretch`` (stretch_body)."""

@@ -1,0 +1,76 @@
+"""The simulated Stretch of ``sim`` as a ``Robot``, and its wrist iPhone as a ``Camera``.
+
+Frames are rendered on request, so a sim frame is never stale; commands step the physics until the
+joints arrive (``StretchEnv.command``), which is the synchronous move the loop waits for.
+"""
+
+from __future__ import annotations
+
+import time
+
+from sim.render import intrinsics
+from sim.robot_env import EVAL_STARTS, MoveResult, StretchEnv
+from sim.stretch.model import StretchJointState
+
+from ..interfaces import CameraFrame, CameraLost
+
+
+class SimRobot:
+    def __init__(self, env: StretchEnv):
+        self.env = env
+
+    @property
+    def num_starts(self) -> int:
+        return len(EVAL_STARTS)
+
+    def start(self, i: int) -> None:
+        """Scene and robot back to evaluation start i (in simulation the fixture is reset too)."""
+        self.env.reset(i)
+
+    def home(self, timeout: float = 10.0) -> MoveResult:
+        """Lift, arm, wrist and gripper to the pose the starts are offsets of; the base stays."""
+        targets = self.env.wrist.as_dict()
+        del targets["base_x"]
+        return self.env.command(targets, timeout=timeout)
+
+    def joints(self) -> StretchJointState:
+        return self.env.joints()
+
+    def command(self, targets: dict[str, float], timeout: float) -> MoveResult:
+        return self.env.command(targets, timeout=timeout)
+
+    def hold(self) -> None:
+        """Targets := where the joints are (no physics stepped). The gripper keeps its target, so a
+        held object stays squeezed."""
+        targets = self.env.joints().as_dict()
+        del targets["gripper"]
+        self.env.command(targets, timeout=0.0)
+
+    def success(self) -> bool:
+        return self.env.success()
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class SimCamera:
+    """The iPhone on the simulated wrist; ``fail_after`` frames make it go silent (tests of a lost camera)."""
+
+    def __init__(self, env: StretchEnv, fail_after: int | None = None):
+        if env.camera is None:
+            raise ValueError("the StretchEnv was built with render=False: no camera")
+        self.env = env
+        self.fail_after = fail_after
+        self.frames = 0
+        w, h = env.camera.rgb_size
+        self.k = intrinsics(env.model, env.camera.camera, w, h)
+
+    def read(self, timeout: float) -> CameraFrame:
+        if self.fail_after is not None and self.frames >= self.fail_after:
+            raise CameraLost(f"simulated camera stopped after {self.frames} frames")
+        self.frames += 1
+        rgb, depth = self.env.camera.render(self.env.data)
+        return CameraFrame(rgb, depth, time.monotonic(), self.k)
+
+    def close(self) -> None:
+        pass

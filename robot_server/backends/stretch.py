@@ -1,0 +1,146 @@
+"""The real Stretch through Hello Robot's ``stretch_body`` (no ROS), as a ``Robot``.
+
+Units follow ``StretchJointState``: metres for lift and arm, radians for the wrist, the SG3 finger angle
+for the gripper (converted to ``stretch_gripper``'s percent scale), and ``base_x``: the base's signed
+travel along its forward axis since ``startup``, read from odometry and commanded with
+``base.translate_by(target - current)`` (the original drove an unsigned distance, so backward steps went
+forward). ``home`` moves lift, arm, wrist and gripper only: it never drives the base, and it is not
+stretch_body's calibration homing (run ``stretch_robot_home.py`` once after power-up for that).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.robot_env import EVAL_STARTS, MoveResult
+from sim.stretch.model import GRIPPER_RANGE, StretchJointState
+
+WRIST_JOINTS = ("wrist_yaw", "wrist_pitch", "wrist_roll")
+GRIPPER_JOINT = "stretch_gripper"
+POSITION_TOL, ANGLE_TOL = 0.005, 0.03  # arrived: metres, radians
+
+
+@dataclass(frozen=True)
+class StretchBodyConfig:
+    home: StretchJointState = StretchJointState(base_x=0.0, lift=0.8, arm=0.05)  # operator-set per home
+    gripper_open_pct: float = 50.0  # stretch_gripper position at the SG3's fully-open finger angle
+    poll_s: float = 0.02
+
+
+class StretchBodyRobot:
+    """``stretch_body.robot.Robot`` behind the loop's interface; pass ``robot=`` to reuse a started one."""
+
+    def __init__(self, config: StretchBodyConfig = StretchBodyConfig(), robot: object | None = None):
+        self.config = config
+        if robot is None:
+            try:
+                robot_module = importlib.import_module("stretch_body.robot")
+            except ImportError as e:
+                raise RuntimeError("robot=stretch needs Hello Robot's stretch_body on the robot's computer "
+                                   "(pip install hello-robot-stretch-body)") from e  # fmt: skip
+            robot = robot_module.Robot()
+            if not robot.startup():
+                raise RuntimeError("stretch_body: robot startup failed (is another process using the robot?)")
+        if hasattr(robot, "is_calibrated") and not robot.is_calibrated():
+            raise RuntimeError("the Stretch is not homed: run stretch_robot_home.py first")
+        self.robot = robot
+        self._base_origin = self._odometry_x()
+
+    # -- reading
+    def _odometry_x(self) -> float:
+        self.robot.pull_status()
+        return float(self.robot.base.status["x"])
+
+    def joints(self) -> StretchJointState:
+        r = self.robot
+        r.pull_status()
+        eoa = r.end_of_arm
+        return StretchJointState(
+            base_x=float(r.base.status["x"]) - self._base_origin,
+            lift=float(r.lift.status["pos"]),
+            arm=float(r.arm.status["pos"]),
+            wrist_yaw=float(eoa.get_joint("wrist_yaw").status["pos"]),
+            wrist_pitch=float(eoa.get_joint("wrist_pitch").status["pos"]),
+            wrist_roll=float(eoa.get_joint("wrist_roll").status["pos"]),
+            gripper=self._pct_to_angle(float(eoa.get_joint(GRIPPER_JOINT).status["pos_pct"])),
+        )
+
+    def _angle_to_pct(self, angle: float) -> float:
+        return angle / GRIPPER_RANGE[1] * self.config.gripper_open_pct
+
+    def _pct_to_angle(self, pct: float) -> float:
+        return pct / self.config.gripper_open_pct * GRIPPER_RANGE[1]
+
+    # -- moving
+    def command(self, targets: dict[str, float], timeout: float) -> MoveResult:
+        unknown = set(targets) - set(StretchJointState().as_dict())
+        if unknown:
+            raise KeyError(f"unknown Stretch command(s) {sorted(unknown)}")
+        now = self.joints()
+        r = self.robot
+        if "base_x" in targets:
+            r.base.translate_by(float(targets["base_x"]) - now.base_x)  # signed: negative drives backwards
+        if "lift" in targets:
+            r.lift.move_to(float(targets["lift"]))
+        if "arm" in targets:
+            r.arm.move_to(float(targets["arm"]))
+        for name in WRIST_JOINTS:
+            if name in targets:
+                r.end_of_arm.move_to(name, float(targets[name]))
+        if "gripper" in targets:
+            r.end_of_arm.move_to(GRIPPER_JOINT, self._angle_to_pct(float(targets["gripper"])))
+        r.push_command()
+        return self._wait(targets, timeout)
+
+    def _wait(self, targets: dict[str, float], timeout: float) -> MoveResult:
+        t0 = time.monotonic()
+        previous = self.joints()
+        while True:
+            time.sleep(self.config.poll_s)
+            now = self.joints()
+            if all(_arrived(name, value, now, previous) for name, value in targets.items()):
+                return MoveResult(True, time.monotonic() - t0, now)
+            if time.monotonic() - t0 > timeout:
+                return MoveResult(False, time.monotonic() - t0, now)
+            previous = now
+
+    def hold(self) -> None:
+        """Every joint told to stay where it is now (the gripper keeps its command, so a grasp holds)."""
+        now = self.joints()
+        r = self.robot
+        r.base.translate_by(0.0)
+        r.lift.move_to(now.lift)
+        r.arm.move_to(now.arm)
+        for name in WRIST_JOINTS:
+            r.end_of_arm.move_to(name, getattr(now, name))
+        r.push_command()
+
+    def home(self, timeout: float = 15.0) -> MoveResult:
+        targets = self.config.home.as_dict()
+        del targets["base_x"]  # homing never drives the base
+        return self.command(targets, timeout)
+
+    def start(self, i: int) -> None:
+        """Home pose offset by evaluation start i: lateral by driving the base, height by the lift."""
+        lateral, height = EVAL_STARTS[i % len(EVAL_STARTS)]
+        h = self.config.home
+        self.command({"base_x": h.base_x + lateral, "lift": h.lift + height, "arm": h.arm, "wrist_yaw": h.wrist_yaw,
+                      "wrist_pitch": h.wrist_pitch, "wrist_roll": h.wrist_roll, "gripper": h.gripper},
+                     timeout=20.0)  # fmt: skip
+
+    def close(self) -> None:
+        self.hold()
+        self.robot.stop()
+
+
+def _arrived(name: str, target: float, now: StretchJointState, before: StretchJointState) -> bool:
+    value, previous = getattr(now, name), getattr(before, name)
+    still = abs(value - previous) < 1e-3
+    if name == "gripper":  # a grasped object stops the fingers short of the target
+        return still
+    tol = POSITION_TOL if name in ("base_x", "lift", "arm") else ANGLE_TOL
+    return bool(np.isclose(value, target, atol=tol) and still)

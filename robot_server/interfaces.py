@@ -1,0 +1,73 @@
+"""The two small interfaces the control loop talks to (architecture sketch, "Interfaces").
+
+``Robot``: the joint state, synchronous joint-target commands, hold, home. ``Camera``: the latest
+RGB-D frame with a timestamp on the ``time.monotonic()`` clock, so the loop can refuse stale frames.
+Implementations: ``backends.sim`` (the MuJoCo Stretch and its wrist camera), ``backends.stretch``
+(``stretch_body``), ``cameras.record3d`` (the iPhone over USB), ``cameras.replay`` (a recording).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from sim.robot_env import MoveResult  # reached, seconds, joints: one record for both backends
+from sim.stretch.model import StretchJointState
+
+__all__ = ["CameraFrame", "CameraLost", "Camera", "MoveResult", "Robot", "StretchJointState"]
+
+
+class CameraLost(RuntimeError):
+    """No frame arrived within the deadline, or the stream ended: the loop stops the robot."""
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """One RGB-D frame in the training orientation (landscape)."""
+
+    rgb: np.ndarray  # (h, w, 3) uint8 RGB
+    depth: np.ndarray  # (dh, dw) float32 metres, NaN where unknown
+    timestamp: float  # time.monotonic() when the frame was captured
+    intrinsics: np.ndarray | None = None  # 3x3 K of ``rgb`` (pixels), when the camera knows it
+    confidence: np.ndarray | None = None  # (dh, dw) uint8 0..2 (Record3D), when streamed
+
+
+@runtime_checkable
+class Camera(Protocol):
+    def read(self, timeout: float) -> CameraFrame:
+        """A frame newer than the previous ``read``; raises ``CameraLost`` after ``timeout`` seconds."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """The Stretch as the loop sees it: the 7 commanded quantities of ``StretchJointState``.
+
+    ``base_x`` is the base's signed travel along its forward axis since the backend started (the
+    virtual prismatic joint of the URDF), so a command of ``base_x - 0.02`` drives 2 cm backwards.
+    """
+
+    def joints(self) -> StretchJointState: ...
+
+    def command(self, targets: dict[str, float], timeout: float) -> MoveResult:
+        """Move the named joints to ``targets`` and wait until they arrive or ``timeout`` passes."""
+        ...
+
+    def hold(self) -> None:
+        """Stop every motion where it is (safe stop; the robot stays powered, the gripper keeps its grip)."""
+        ...
+
+    def home(self, timeout: float) -> MoveResult:
+        """Lift, arm, wrist and gripper to the home pose. Never drives the base."""
+        ...
+
+    def start(self, i: int) -> None:
+        """Go to evaluation start i: the home pose offset by ``sim.robot_env.EVAL_STARTS[i]`` (lateral via
+        the base, height via the lift). The simulator also resets the scene."""
+        ...
+
+    def close(self) -> None: ...

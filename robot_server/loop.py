@@ -1,0 +1,168 @@
+"""The synchronous control loop of the paper: observe -> act -> plan (P.T conversion, safety, IK) ->
+command -> wait until the move completes -> next.
+
+Preprocessing happens inside ``policy.act`` (``policy.preprocess``, the training function). Any step
+that cannot be executed safely holds the robot: a lost or stale camera ends the episode, a refused
+action or an unavailable policy is skipped, and ``max_rejected_in_a_row`` of those end it too.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from .episode_log import EpisodeRecorder
+from .interfaces import Camera, CameraFrame, CameraLost, Robot
+from .kinematics import StretchKinematics
+from .planner import MotionPlanner, StepPlan
+
+
+class PolicyUnavailable(RuntimeError):
+    """A (remote) policy gave no valid action in time; the robot holds."""
+
+
+class ActingPolicy(Protocol):
+    """What the loop needs of a policy: ``policy.load(...)`` and ``remote.RemotePolicy`` both fit."""
+
+    axis_change: str
+    gripper_threshold: float
+
+    def act(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray: ...
+
+
+@dataclass
+class StepRecord:
+    index: int
+    reason: str  # "ok" or why nothing moved
+    action: list[float] | None
+    clipped: tuple[str, ...]
+    gripper_closed: bool
+    targets: dict[str, float] | None
+    joints_before: dict[str, float]
+    joints_after: dict[str, float]
+    reached: bool | None  # None when nothing was commanded
+    seconds: dict[str, float]  # observe, act, plan, command (the move itself), total_compute
+
+    @property
+    def executed(self) -> bool:
+        return self.targets is not None
+
+
+@dataclass
+class EpisodeResult:
+    start: int
+    success: bool
+    steps: int
+    end_reason: str  # success | max_steps | camera_lost | stale_frame | rejected | stopped
+    seconds: float  # wall clock
+    records: list[StepRecord] = field(default_factory=list)
+    camera_path: list[list[float]] = field(default_factory=list)  # camera positions, root frame
+
+    def summary(self) -> dict:
+        compute = [r.seconds["total_compute"] for r in self.records]
+        return {
+            "start": self.start, "success": self.success, "steps": self.steps, "end_reason": self.end_reason,
+            "seconds": round(self.seconds, 3), "executed": sum(r.executed for r in self.records),
+            "median_compute_ms": round(1000 * float(np.median(compute)), 2) if compute else None,
+        }  # fmt: skip
+
+
+class ControlLoop:
+    def __init__(self, robot: Robot, camera: Camera, policy: ActingPolicy, planner: MotionPlanner,
+                 kinematics: StretchKinematics, clock: Callable[[], float] = time.monotonic):  # fmt: skip
+        self.robot, self.camera, self.policy, self.planner = robot, camera, policy, planner
+        self.kinematics = kinematics
+        self.safety = planner.safety
+        self.clock = clock
+
+    def observe(self) -> CameraFrame:
+        """The next frame, or ``CameraLost`` when none comes in time or it is older than the deadline."""
+        frame = self.camera.read(timeout=self.safety.max_frame_age_s)
+        age = self.clock() - frame.timestamp
+        if age > self.safety.max_frame_age_s:
+            raise CameraLost(f"stale frame: {age:.2f} s old (limit {self.safety.max_frame_age_s} s)")
+        return frame
+
+    def step(self, index: int, recorder: EpisodeRecorder | None = None) -> StepRecord:
+        """One cycle. Raises ``CameraLost`` (after holding the robot) when there is no fresh frame."""
+        t0 = self.clock()
+        try:
+            frame = self.observe()
+        except CameraLost:
+            self.robot.hold()
+            raise
+        joints = self.robot.joints()
+        if recorder is not None:
+            recorder.add_frame(frame.rgb, frame.depth, frame.timestamp, self.kinematics.camera_pose(joints), joints,
+                               frame.intrinsics)  # fmt: skip
+        t1 = self.clock()
+        try:
+            action = self.policy.act(frame.rgb, frame.depth)
+            plan_error = None
+        except PolicyUnavailable as e:
+            action, plan_error = None, f"no action: {e}"
+        t2 = self.clock()
+        plan = self.planner.plan(action, joints) if plan_error is None else StepPlan(None, None, plan_error)
+        if plan.executable and self.clock() - frame.timestamp > self.safety.max_command_age_s:
+            plan = StepPlan(plan.action, None, f"stale command: {self.clock() - frame.timestamp:.2f} s after its "
+                            f"frame (limit {self.safety.max_command_age_s} s)")  # fmt: skip
+        t3 = self.clock()
+        reached = None
+        if plan.executable:
+            move = self.robot.command(plan.targets, timeout=self.safety.move_timeout_s)
+            reached = move.reached
+            if not move.reached:
+                self.robot.hold()
+            after = move.joints
+        else:
+            self.robot.hold()
+            after = self.robot.joints()
+        t4 = self.clock()
+        seconds = {"observe": t1 - t0, "act": t2 - t1, "plan": t3 - t2, "command": t4 - t3, "total_compute": t3 - t0}
+        record = StepRecord(index, plan.reason, None if plan.action is None else plan.action.tolist(), plan.clipped,
+                            plan.gripper_closed, plan.targets, joints.as_dict(), after.as_dict(), reached,
+                            seconds)  # fmt: skip
+        if recorder is not None:
+            recorder.add_step(record.__dict__)
+        return record
+
+    def run_episode(self, start: int, success: Callable[[], bool] | None = None, max_steps: int | None = None,
+                    recorder: EpisodeRecorder | None = None,
+                    should_stop: Callable[[], bool] = lambda: False) -> EpisodeResult:  # fmt: skip
+        """Steps from wherever the robot is (the caller moved it to ``start``) until success, the step
+        limit, a lost camera, too many refused steps, or ``should_stop()``."""
+        limit = min(max_steps or self.safety.max_steps, self.safety.max_steps)
+        t0 = time.perf_counter()
+        result = EpisodeResult(start, False, 0, "max_steps", 0.0)
+        result.camera_path.append(self.kinematics.camera_pose(self.robot.joints())[:3, 3].tolist())
+        rejected = 0
+        try:
+            for i in range(limit):
+                if should_stop():
+                    result.end_reason = "stopped"
+                    break
+                try:
+                    record = self.step(i, recorder)
+                except CameraLost as e:
+                    result.end_reason = "stale_frame" if "stale" in str(e) else "camera_lost"
+                    break
+                result.records.append(record)
+                result.steps = i + 1
+                result.camera_path.append(self.kinematics.camera_pose(self.robot.joints())[:3, 3].tolist())
+                rejected = 0 if record.executed else rejected + 1
+                if success is not None and success():
+                    result.success, result.end_reason = True, "success"
+                    break
+                if rejected >= self.safety.max_rejected_in_a_row:
+                    result.end_reason = "rejected"
+                    self.robot.hold()
+                    break
+        finally:
+            result.seconds = time.perf_counter() - t0
+        if recorder is not None:
+            recorder.close(result.summary())
+        return result

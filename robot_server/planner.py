@@ -1,0 +1,83 @@
+"""One policy action -> joint targets for the Stretch, through the safety limits (formats.md section 6).
+
+The policy predicts the next camera motion ``A`` in the dataset's axis convention; it is turned back
+into a motion of the iPhone camera ``A_cam = P.T @ A @ P`` with the P the training data used (recorded
+in the checkpoint), clipped, applied to the camera's current pose from FK (``goal = FK(q) @ A_cam``),
+kept in the workspace, and solved by IK seeded with the current joints. The gripper value is binarized
+at the per-task threshold. Every refusal says why, and nothing is commanded for it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.stretch.model import GRIPPER_CTRL_RANGE, GRIPPER_RANGE, StretchJointState
+from stick_data import pose
+
+from .kinematics import IKResult, StretchKinematics
+from .safety import SafetyConfig, UnsafeAction, clip_motion, clip_to_workspace, validate_action
+
+GRIPPER_OPEN = GRIPPER_RANGE[1]  # finger angle (rad) commanded for "open"
+GRIPPER_CLOSED = GRIPPER_CTRL_RANGE[0]  # below "pads touching": close hard, so a grasp holds
+
+
+def action_to_camera_motion(action: np.ndarray, axis_change: str) -> np.ndarray:
+    """``[t, rotvec, ...]`` in the dataset convention -> 4x4 camera motion ``P.T @ A @ P`` (ARKit axes)."""
+    a = pose.make_transform(pose.rotvec_to_matrix(action[3:6]), action[:3])
+    return pose.change_axes(a, pose.axis_change_matrix(axis_change).T)
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """What the planner decided for one action; ``targets`` is None when the step is refused."""
+
+    action: np.ndarray | None  # as validated (None when it was not even an action)
+    targets: dict[str, float] | None
+    reason: str  # "ok", or why nothing moves
+    clipped: tuple[str, ...] = ()  # limits that shaped the motion: translation, rotation, workspace, ik
+    gripper_closed: bool = False
+    camera_goal: np.ndarray | None = None  # 4x4 in the root frame, after clipping
+    ik: IKResult | None = None
+
+    @property
+    def executable(self) -> bool:
+        return self.targets is not None
+
+
+@dataclass
+class MotionPlanner:
+    kinematics: StretchKinematics
+    axis_change: str  # "landscape" | "portrait": the P of the policy's training data
+    gripper_threshold: float
+    safety: SafetyConfig = SafetyConfig()
+    gripper_open: float = GRIPPER_OPEN
+    gripper_closed: float = GRIPPER_CLOSED
+
+    def __post_init__(self) -> None:
+        pose.axis_change_matrix(self.axis_change)  # raises on an unknown convention
+        if not np.isfinite(self.gripper_threshold):
+            raise ValueError(f"gripper threshold must be finite, got {self.gripper_threshold}")
+
+    def plan(self, action: object, joints: StretchJointState) -> StepPlan:
+        try:
+            a = validate_action(action)
+        except UnsafeAction as e:
+            return StepPlan(None, None, f"rejected action: {e}")
+        motion = clip_motion(action_to_camera_motion(a, self.axis_change), self.safety)
+        goal, moved = clip_to_workspace(self.kinematics.camera_pose(joints) @ motion.motion, self.safety)
+        clipped = motion.clipped + (("workspace",) if moved else ())
+        closed = bool(a[6] < self.gripper_threshold)
+        ik = self.kinematics.ik(goal, joints)
+        if not ik.converged:
+            if (ik.position_error_m > self.safety.max_ik_position_error_m
+                    or ik.rotation_error_deg > self.safety.max_ik_rotation_error_deg):  # fmt: skip
+                return StepPlan(a, None, f"unreachable: IK {ik.position_error_m * 1000:.1f} mm / "
+                                f"{ik.rotation_error_deg:.1f} deg from the goal", clipped, closed, goal, ik)  # fmt: skip
+            clipped += ("ik",)  # near the limits: the closest in-limit pose, within tolerance
+        targets = ik.state.as_dict()
+        targets["gripper"] = self.gripper_closed if closed else self.gripper_open
+        if not all(np.isfinite(v) for v in targets.values()):  # cannot happen with a finite goal; never command it
+            return StepPlan(a, None, "rejected: non-finite joint targets", clipped, closed, goal, ik)
+        return StepPlan(a, targets, "ok", clipped, closed, goal, ik)

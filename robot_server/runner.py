@@ -1,0 +1,258 @@
+"""``robot-server run``: build robot, camera, policy and loop from the config, run the episodes (scripted,
+or from the keyboard), and end with one JSON line on stdout.
+
+Scripted: ``episodes`` episodes, episode j from evaluation start ``first_start + j`` (mod 10); success from
+the sim's predicate, or asked of the operator on the real robot. Interactive (``interactive=true``):
+commands ``home``, ``start [I]``, ``step``, ``run [N]``, ``stop`` (ends a ``run`` between steps), ``status``,
+``quit``, read on a thread so ``stop`` works while the robot runs.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sys
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from sim.robot_env import EVAL_STARTS
+from sim.stretch.model import StretchJointState
+
+from .episode_log import EpisodeRecorder
+from .interfaces import Camera, Robot
+from .kinematics import StretchKinematics
+from .loop import ActingPolicy, ControlLoop, EpisodeResult
+from .planner import MotionPlanner
+from .safety import SafetyConfig
+
+
+@dataclass
+class Session:
+    robot: Robot
+    camera: Camera
+    policy: ActingPolicy
+    loop: ControlLoop
+    judge: Callable[[], bool] | None  # live success check (sim); None: ask the operator after the episode
+    log_dir: Path | None
+    task: str
+
+    def close(self) -> None:
+        for part in (self.camera, self.robot, self.policy):
+            close = getattr(part, "close", None)
+            if close is not None:
+                close()
+
+
+def build_policy(cfg: dict) -> ActingPolicy:
+    remote = cfg.get("remote") or {}
+    if remote.get("host"):
+        from .remote import RemotePolicy
+
+        return RemotePolicy(remote["host"], int(remote.get("port", 5555)), timeout_s=float(remote.get("timeout_s", 1)))
+    if not cfg.get("policy"):
+        raise ValueError("policy=CKPT (a policy-train checkpoint) or remote.host=HOST is required")
+    import torch
+
+    import policy
+
+    torch.set_num_threads(int(cfg.get("threads", 2)))
+    return policy.load(cfg["policy"], device=cfg.get("device", "cpu"))
+
+
+def build_robot_and_camera(cfg: dict) -> tuple[Robot, Camera, Callable[[], bool] | None]:
+    kind, camera_kind = cfg.get("robot", "sim"), cfg.get("camera", "auto")
+    if kind == "sim":
+        from sim.robot_env import StretchEnv
+
+        from .backends.sim import SimCamera, SimRobot
+
+        env = StretchEnv(cfg["task"], seed=int(cfg.get("seed", 0)), rgb_size=tuple(cfg.get("rgb_size", (640, 480))))
+        robot = SimRobot(env)
+        camera = SimCamera(env) if camera_kind in ("auto", "sim") else _camera(cfg, camera_kind)
+        return robot, camera, robot.success
+    if kind == "stretch":
+        from .backends.stretch import StretchBodyConfig, StretchBodyRobot
+
+        home = StretchJointState(base_x=0.0, **dict(cfg.get("stretch", {}).get("home", {})))
+        stretch_cfg = StretchBodyConfig(home=home, gripper_open_pct=float(cfg["stretch"].get("gripper_open_pct", 50)))
+        camera = _camera(cfg, "record3d" if camera_kind == "auto" else camera_kind)
+        return StretchBodyRobot(stretch_cfg), camera, None
+    raise ValueError(f"robot must be sim or stretch, got {kind!r}")
+
+
+def _camera(cfg: dict, kind: str) -> Camera:
+    if kind == "record3d":
+        from .cameras.record3d import Record3DCamera
+
+        return Record3DCamera(int(cfg.get("camera_device", 0)))
+    if kind == "replay":
+        from .cameras.replay import ReplayCamera
+
+        if not cfg.get("camera_file"):
+            raise ValueError("camera=replay needs camera_file=RECORDING.r3d")
+        return ReplayCamera(cfg["camera_file"])
+    raise ValueError(f"camera must be auto, sim, record3d or replay, got {kind!r}")
+
+
+def build_session(cfg: dict) -> Session:
+    safety = SafetyConfig.from_dict(cfg.get("safety"))
+    acting = build_policy(cfg)
+    robot, camera, judge = build_robot_and_camera(cfg)
+    kinematics = StretchKinematics()
+    threshold = cfg.get("gripper_threshold")
+    threshold = acting.gripper_threshold if threshold is None else float(threshold)
+    planner = MotionPlanner(kinematics, acting.axis_change, threshold, safety)
+    loop = ControlLoop(robot, camera, acting, planner, kinematics)
+    log_dir = Path(cfg["log_dir"]) if cfg.get("record", True) and cfg.get("log_dir") else None
+    return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")))
+
+
+def run_one(session: Session, start: int, number: int, ask: Callable[[str], str] = input,
+            should_stop: Callable[[], bool] = lambda: False, go_to_start: bool = True,
+            max_steps: int | None = None) -> EpisodeResult:  # fmt: skip
+    if go_to_start:
+        session.robot.start(start)
+    recorder = EpisodeRecorder(session.log_dir, f"episode_{number:03d}") if session.log_dir else None
+    result = session.loop.run_episode(
+        start, success=session.judge, max_steps=max_steps, recorder=recorder, should_stop=should_stop
+    )
+    if session.judge is None:  # the real robot: the operator judges
+        result.success = ask(f"episode {number} (start {start}): success? [y/N] ").strip().lower().startswith("y")
+        result.end_reason = "success" if result.success else result.end_reason
+    return result
+
+
+def summarize(task: str, robot: str, results: list[EpisodeResult], log_dir: Path | None) -> dict:
+    successes = sum(r.success for r in results)
+    compute = [s for r in results for s in [r.summary()["median_compute_ms"]] if s is not None]
+    return {
+        "task": task, "robot": robot, "episodes": len(results), "successes": successes,
+        "success_rate": successes / len(results) if results else 0.0,
+        "steps": [r.steps for r in results], "end_reasons": [r.end_reason for r in results],
+        "median_compute_ms": round(sorted(compute)[len(compute) // 2], 2) if compute else None,
+        "log_dir": str(log_dir) if log_dir else None,
+    }  # fmt: skip
+
+
+def table(results: list[EpisodeResult]) -> str:
+    lines = ["| start | success | steps | end | seconds |", "| --- | --- | --- | --- | --- |"]
+    for r in results:
+        lines.append(f"| {r.start} | {'yes' if r.success else 'no'} | {r.steps} | {r.end_reason} | {r.seconds:.1f} |")
+    return "\n".join(lines)
+
+
+def run(cfg: dict, stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> dict:
+    stdin, stdout = stdin or sys.stdin, stdout or sys.stdout
+    session = build_session(cfg)
+    results: list[EpisodeResult] = []
+    try:
+        if cfg.get("interactive"):
+            results = Console(session, stdin, stdout).serve()
+        else:
+            first = int(cfg.get("first_start", 0))
+            for j in range(int(cfg.get("episodes", len(EVAL_STARTS)))):
+                start = (first + j) % len(EVAL_STARTS)
+                r = run_one(session, start, j, ask=lambda q: _ask(q, stdin, stdout))
+                results.append(r)
+                print(f"episode {j + 1}: start {start}: {'success' if r.success else 'failure'} ({r.end_reason}) "
+                      f"after {r.steps} steps, {r.seconds:.1f} s", file=sys.stderr, flush=True)  # fmt: skip
+    finally:
+        session.close()
+    summary = summarize(session.task, cfg.get("robot", "sim"), results, session.log_dir)
+    if session.log_dir is not None:
+        (session.log_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(table(results), file=stdout)
+    print(json.dumps(summary), file=stdout, flush=True)
+    return summary
+
+
+def _ask(question: str, stdin: IO[str], stdout: IO[str]) -> str:
+    print(question, end="", file=stdout, flush=True)
+    return stdin.readline()
+
+
+class Console:
+    """Keyboard commands for one session; lines are read on a thread so ``stop`` interrupts a ``run``."""
+
+    HELP = "commands: home | start [I] | step | run [N] | stop | status | quit"
+
+    def __init__(self, session: Session, stdin: IO[str], stdout: IO[str]):
+        self.session, self.stdin, self.stdout = session, stdin, stdout
+        self.lines: queue.Queue[str | None] = queue.Queue()
+        self.start_index, self.episodes = 0, 0
+        self.results: list[EpisodeResult] = []
+        self._pending: list[str] = []  # lines read while checking for "stop" that were something else
+
+    def _reader(self) -> None:
+        for line in self.stdin:
+            self.lines.put(line.strip())
+        self.lines.put(None)  # end of input = quit
+
+    def _next(self) -> str | None:
+        return self._pending.pop(0) if self._pending else self.lines.get()
+
+    def _stop_requested(self) -> bool:
+        while True:
+            try:
+                line = self.lines.get_nowait()
+            except queue.Empty:
+                return False
+            if line in ("stop", None):
+                if line is None:
+                    self._pending.append("quit")
+                return True
+            self._pending.append(line)
+
+    def say(self, text: str) -> None:
+        print(text, file=self.stdout, flush=True)
+
+    def serve(self) -> list[EpisodeResult]:
+        threading.Thread(target=self._reader, daemon=True).start()
+        self.say(self.HELP)
+        while True:
+            line = self._next()
+            if line is None or line == "quit":
+                self.session.robot.hold()
+                return self.results
+            words = line.split()
+            if not words:
+                continue
+            try:
+                self._do(words[0], words[1:])
+            except (ValueError, IndexError) as e:
+                self.say(f"bad command {line!r}: {e}. {self.HELP}")
+
+    def _do(self, command: str, args: list[str]) -> None:
+        s = self.session
+        if command == "home":
+            self.say(f"home: {'reached' if s.robot.home(timeout=15.0).reached else 'NOT reached'}")
+        elif command == "start":
+            self.start_index = int(args[0]) % len(EVAL_STARTS) if args else self.start_index
+            s.robot.start(self.start_index)
+            self.say(f"at start {self.start_index}")
+        elif command == "step":
+            record = s.loop.step(0)
+            self.say(f"step: {record.reason}; clipped {list(record.clipped)}; gripper "
+                     f"{'closed' if record.gripper_closed else 'open'}")  # fmt: skip
+        elif command == "run":
+            steps = int(args[0]) if args else s.loop.safety.max_steps
+            r = run_one(s, self.start_index, self.episodes, ask=lambda q: self._ask(q), go_to_start=False,
+                        should_stop=self._stop_requested, max_steps=steps)  # fmt: skip
+            self.results.append(r)
+            self.episodes += 1
+            self.say(f"run: {r.end_reason} after {r.steps} steps ({'success' if r.success else 'no success'})")
+        elif command == "stop":
+            s.robot.hold()
+            self.say("holding")
+        elif command == "status":
+            self.say(f"joints {s.robot.joints().as_dict()}; start {self.start_index}; episodes {self.episodes}")
+        else:
+            raise ValueError(f"unknown command {command!r}")
+
+    def _ask(self, question: str) -> str:
+        self.say(question)
+        line = self._next()
+        return line or ""

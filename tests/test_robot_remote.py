@@ -1,0 +1,168 @@
+"""Remote inference: actions round-trip; unauthenticated, malformed, oversized, replayed and slow traffic is
+refused, and whatever the server does, the robot-side client only ever raises PolicyUnavailable."""
+
+from __future__ import annotations
+
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from robot_server import remote
+from robot_server.loop import PolicyUnavailable
+
+TOKEN = "correct-horse-battery-staple-42"
+RGB = np.zeros((120, 160, 3), np.uint8)
+DEPTH = np.ones((192, 256), np.float32)
+
+
+class EchoPolicy:
+    """Stands in for policy.load(...): the action encodes what arrived, so the test sees the frames got through."""
+
+    axis_change, gripper_threshold = "landscape", 0.4
+
+    def __init__(self, delay: float = 0.0, action=None):
+        self.delay, self.action = delay, action
+
+    def act(self, rgb, depth=None):
+        time.sleep(self.delay)
+        if self.action is not None:
+            return self.action
+        return np.array([rgb.shape[0], rgb.shape[1], float(rgb.mean()), float(np.nanmean(depth)), 0, 0, 1.0])
+
+
+@pytest.fixture
+def server():
+    s = remote.PolicyServer(EchoPolicy(), TOKEN).start()
+    yield s
+    s.close()
+
+
+def test_actions_round_trip_and_the_policy_description_comes_along(server):
+    host, port = server.address
+    assert host == "127.0.0.1"  # localhost unless configured
+    client = remote.RemotePolicy(host, port, TOKEN, timeout_s=2.0)
+    assert (client.axis_change, client.gripper_threshold) == ("landscape", 0.4)
+    rgb = RGB.copy()
+    rgb[0, 0] = 255
+    a = client.act(rgb, DEPTH * 2)
+    np.testing.assert_allclose(a, [120, 160, rgb.mean(), 2.0, 0, 0, 1.0])
+    assert client.act(RGB, DEPTH)[2] == 0.0 and server.served == 2
+    client.close()
+
+
+def test_a_token_is_required_and_must_be_long():
+    with pytest.raises(ValueError, match="token"):
+        remote.PolicyServer(EchoPolicy(), "short")
+    with pytest.raises(ValueError, match="token"):
+        remote.RemotePolicy("127.0.0.1", 1, token="")
+
+
+def test_wrong_token_is_refused(server):
+    with pytest.raises(PolicyUnavailable, match="refused|signature|closed"):
+        remote.RemotePolicy(*server.address, "not-the-right-token-at-all", timeout_s=1.0)
+    time.sleep(0.1)
+    assert server.served == 0 and any("authenticate" in r for r in server.refused)
+
+
+def _raw(server) -> socket.socket:
+    sock = socket.create_connection(server.address, timeout=2.0)
+    header, _ = remote.recv_message(sock)
+    assert header["type"] == "hello" and len(header["nonce"]) == 32
+    return sock
+
+
+def _authenticated(server) -> tuple[socket.socket, bytes]:
+    sock = socket.create_connection(server.address, timeout=2.0)
+    hello, _ = remote.recv_message(sock)
+    remote.send_message(sock, {"type": "auth", "proof": remote._proof(TOKEN, hello["nonce"])})
+    key = remote._session_key(TOKEN, hello["nonce"])
+    assert remote.recv_message(sock, key=key)[0]["type"] == "ready"
+    return sock, key
+
+
+def _closed(sock: socket.socket) -> bool:
+    try:
+        return sock.recv(1) == b""
+    except (ConnectionError, TimeoutError):
+        return True
+
+
+def test_garbage_and_oversized_frames_drop_the_connection(server):
+    sock = _raw(server)
+    sock.sendall(b"GET / HTTP/1.1\r\n\r\n")
+    assert _closed(sock)
+    sock = _raw(server)
+    sock.sendall(struct.pack("!4sII", b"DOBE", 100, 2**31))  # claims 2 GB: refused before reading
+    assert _closed(sock)
+    time.sleep(0.1)
+    assert any("bad magic" in r for r in server.refused) and any("exceeds" in r for r in server.refused)
+
+
+def test_unsigned_replayed_and_mistyped_requests_are_refused(server):
+    sock, key = _authenticated(server)
+    remote.send_message(sock, {"type": "act", "seq": 1}, {"rgb": RGB, "depth": DEPTH})  # no signature
+    assert _closed(sock)
+    sock, key = _authenticated(server)
+    remote.send_message(sock, {"type": "act", "seq": 5}, {"rgb": RGB, "depth": DEPTH}, key=key)  # wrong sequence
+    assert _closed(sock)
+    sock, key = _authenticated(server)
+    remote.send_message(sock, {"type": "act", "seq": 1}, {"rgb": RGB.astype(np.float32), "depth": DEPTH}, key=key)
+    reply, _ = remote.recv_message(sock, key=key)
+    assert reply["type"] == "error" and "uint8" in reply["error"]
+    remote.send_message(sock, {"type": "act", "seq": 2}, {"rgb": RGB.astype(np.int64)}, key=key)  # dtype not allowed
+    assert _closed(sock)
+    time.sleep(0.1)
+    assert server.served == 0
+    assert any("signature" in r for r in server.refused) and any("sequence" in r for r in server.refused)
+
+
+def test_a_slow_policy_times_out_and_the_client_recovers():
+    slow = remote.PolicyServer(EchoPolicy(delay=0.6), TOKEN).start()
+    try:
+        client = remote.RemotePolicy(*slow.address, TOKEN, timeout_s=0.2)
+        t0 = time.monotonic()
+        with pytest.raises(PolicyUnavailable, match="within 0.2 s"):
+            client.act(RGB, DEPTH)
+        assert time.monotonic() - t0 < 0.5
+        client.timeout_s = 2.0
+        time.sleep(0.7)  # the server finishes the abandoned request, then sees the closed connection
+        assert client.act(RGB, DEPTH).shape == (7,)  # reconnected with a fresh session
+    finally:
+        slow.close()
+
+
+def test_a_hostile_server_can_only_make_the_client_give_up():
+    """A server that answers with garbage, wrong shapes or a non-action: PolicyUnavailable, never an action."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    replies = [b"\x00" * 64, None]
+
+    def serve():
+        for reply in replies:
+            conn, _ = listener.accept()
+            with conn:
+                if reply is None:  # a well-formed hello, then a 9-element "action" with a valid signature
+                    remote.send_message(conn, {"type": "hello", "nonce": "ab" * 16,
+                                               "policy": {"axis_change": "landscape", "gripper_threshold": 0.5}})  # fmt: skip
+                    remote.recv_message(conn)
+                    key = remote._session_key(TOKEN, "ab" * 16)
+                    remote.send_message(conn, {"type": "ready", "seq": 0}, key=key)
+                    header, _ = remote.recv_message(conn, key=key)
+                    remote.send_message(conn, {"type": "action", "seq": header["seq"], "action": [0.0] * 9}, key=key)
+                    time.sleep(0.2)
+                else:
+                    conn.sendall(reply)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    with pytest.raises(PolicyUnavailable, match="bad magic"):
+        remote.RemotePolicy("127.0.0.1", port, TOKEN, timeout_s=1.0)
+    client = remote.RemotePolicy("127.0.0.1", port, TOKEN, timeout_s=1.0)
+    with pytest.raises(PolicyUnavailable, match="malformed action"):
+        client.act(RGB, DEPTH)
+    thread.join(2)
+    listener.close()
