@@ -49,7 +49,10 @@ BENCHMARKS = {  # name -> (module, needs a work folder)
     "convert": ("bench_convert", True),
     "sim": ("bench_sim", True),
     "ik": ("bench_ik", False),
+    "loop": ("bench_loop", False),
     "loader": ("bench_loader", True),
+    "train": ("bench_train", True),
+    "infer": ("bench_infer", False),
 }
 
 

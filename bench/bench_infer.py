@@ -1,0 +1,233 @@
+"""Policy inference latency at batch 1 on 2 CPU threads: eager fp32 torch (the baseline, same run) against
+channels_last, int8 quantization (dynamic on the FC layers; static FX on the encoder), ONNX Runtime, and ONNX
+Runtime with the image preprocessing fused into the graph.
+
+Each row times the robot's whole step from a 256x256 uint8 frame and a 192x256 depth map to the normalized
+7-D action: ``policy.preprocess`` (or the fused graph) + network. Random-weight networks (latency does not
+depend on the weights); the action difference is the max over the test frames of |variant - eager fp32| in
+normalized action units (1 = one standard deviation of the training actions).
+
+    .venv/bin/python bench/bench_infer.py
+"""
+
+from __future__ import annotations
+
+import io
+import statistics
+import sys
+import time
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from policy.preprocess import PreprocessConfig, _normalize, _to_unit_float, preprocess_depth, preprocess_rgb
+from policy.runtime import ONNX_OPSET, build_model
+
+THREADS = 2
+CALLS, WARMUP = 40, 5
+GOAL_RATIO, GOAL_HZ = 0.6, 30.0
+MODELS = {  # name -> (model config, image size)
+    "ResNet34 RGB-D 224": ({"encoder": "resnet34", "use_depth": True}, 224),
+    "cpu config: small CNN RGB-D 96": ({"encoder": "small_cnn", "use_depth": True}, 96),
+}
+
+Act = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (rgb (256, 256, 3) uint8, depth (192, 256)) -> (7,)
+
+
+def test_frames(n: int = 8, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Smooth random scenes (blocks of colour) at the dataset frame size, depth with a few invalid pixels."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        rgb = np.kron(rng.integers(0, 256, (8, 8, 3), dtype=np.uint8), np.ones((32, 32, 1), np.uint8))
+        depth = rng.uniform(0.3, 3.0, (192, 256)).astype(np.float32)
+        depth[:8, :16] = np.nan
+        out.append((rgb, depth))
+    return out
+
+
+class Fused(torch.nn.Module):
+    """``policy.preprocess``'s image tensor steps (uint8 HWC -> float CHW, ImageNet normalization) and the
+    network in one module, so one exported graph takes the uint8 model-size frame. The depth medians stay in
+    torch: ONNX has no median operator (``aten::median`` does not export)."""
+
+    def __init__(self, model: torch.nn.Module, pre: PreprocessConfig) -> None:
+        super().__init__()
+        self.model, self.pre = model, pre
+
+    def forward(self, frames: torch.Tensor, depth16: torch.Tensor) -> torch.Tensor:
+        return self.model(_normalize(_to_unit_float(frames), self.pre), depth16)
+
+
+def _onnx_session(module: torch.nn.Module, args: tuple, names: list[str]):
+    """An ONNX Runtime session on ``THREADS`` threads. Callers export a copy: a failed export can leave the
+    module it was given changed (seen here: eager outputs moved after the failed fused export)."""
+    import onnxruntime as ort
+
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(module, args, buf, input_names=names, output_names=["action"], opset_version=ONNX_OPSET,
+                          dynamo=False)  # fmt: skip
+    options = ort.SessionOptions()
+    options.intra_op_num_threads, options.inter_op_num_threads = THREADS, 1
+    return ort.InferenceSession(buf.getvalue(), options, providers=["CPUExecutionProvider"])
+
+
+def variants(cfg: dict, size: int, frames: list) -> dict[str, Act]:
+    """Every way of running one network; a variant that fails to build is reported by its error."""
+    pre = PreprocessConfig(image_size=size, use_depth=True)
+    torch.manual_seed(0)
+    eager = build_model("bc", cfg).eval()
+
+    def torch_act(model: torch.nn.Module, channels_last: bool = False) -> Act:
+        @torch.inference_mode()
+        def act(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+            image = preprocess_rgb(rgb, pre)
+            if channels_last:
+                image = image.contiguous(memory_format=torch.channels_last)
+            return model(image, preprocess_depth(depth))[0].numpy()
+
+        return act
+
+    def channels_last() -> Act:
+        model = build_model("bc", cfg).eval()
+        model.load_state_dict(eager.state_dict())
+        return torch_act(model.to(memory_format=torch.channels_last), channels_last=True)
+
+    def dynamic_int8() -> Act:
+        from torch.ao.quantization import quantize_dynamic
+
+        return torch_act(quantize_dynamic(_copy(eager, cfg), {torch.nn.Linear}, dtype=torch.qint8))
+
+    def static_int8() -> Act:
+        from torch.ao.quantization import get_default_qconfig_mapping
+        from torch.ao.quantization.quantize_fx import convert_fx, prepare_fx
+
+        model = _copy(eager, cfg)
+        example = (preprocess_rgb(frames[0][0], pre),)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prepared = prepare_fx(model.encoder, get_default_qconfig_mapping("x86"), example)
+            with torch.inference_mode():
+                for rgb, _ in frames:  # calibration
+                    prepared(preprocess_rgb(rgb, pre))
+            model.encoder = convert_fx(prepared)
+        return torch_act(model)
+
+    def onnx() -> Act:
+        session = _onnx_session(_copy(eager, cfg), (preprocess_rgb(frames[0][0], pre), preprocess_depth(frames[0][1])),
+                                ["image", "depth16"])  # fmt: skip
+
+        def act(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+            feed = {"image": preprocess_rgb(rgb, pre).numpy(), "depth16": preprocess_depth(depth).numpy()}
+            return session.run(None, feed)[0][0]
+
+        return act
+
+    def onnx_fused() -> Act:
+        rgb0 = torch.from_numpy(_model_frame(frames[0][0], size))[None]
+        session = _onnx_session(Fused(_copy(eager, cfg), pre), (rgb0, preprocess_depth(frames[0][1])),
+                                ["frame", "depth16"])  # fmt: skip
+
+        def act(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+            feed = {"frame": _model_frame(rgb, size)[None], "depth16": preprocess_depth(depth).numpy()}
+            return session.run(None, feed)[0][0]
+
+        return act
+
+    out: dict[str, Act | str] = {"eager fp32 (baseline)": torch_act(eager)}
+    for name, make in (("channels_last fp32", channels_last), ("int8 dynamic (FC layers)", dynamic_int8),
+                       ("int8 static FX (encoder)", static_int8),
+                       ("ONNX Runtime fp32", onnx), ("ONNX Runtime fp32, image preprocessing fused", onnx_fused)):  # fmt: skip
+        try:
+            out[name] = make()
+        except Exception as e:  # noqa: BLE001 - a build that lacks a backend is a result, not a crash
+            out[name] = f"not available: {type(e).__name__}: {str(e).splitlines()[0][:120]}"
+    return out
+
+
+def _copy(model: torch.nn.Module, cfg: dict) -> torch.nn.Module:
+    twin = build_model("bc", cfg).eval()
+    twin.load_state_dict(model.state_dict())
+    return twin
+
+
+def _model_frame(rgb: np.ndarray, size: int) -> np.ndarray:
+    """Steps 1-2 of ``policy.preprocess`` (uint8 resize to the model size), which stay on the CPU in numpy."""
+    from policy.preprocess import model_frames
+
+    return model_frames(rgb, size)[0].numpy()
+
+
+def time_round_robin(acts: dict[str, Act], frames: list) -> dict[str, list[float]]:
+    """Seconds per call of each variant, timed in turns (one call of every variant per round), so that load
+    from other processes on a shared machine falls on all variants alike."""
+    times: dict[str, list[float]] = {name: [] for name in acts}
+    for i in range(WARMUP + CALLS):
+        for name, act in acts.items():
+            t0 = time.perf_counter()
+            act(*frames[i % len(frames)])
+            if i >= WARMUP:
+                times[name].append(time.perf_counter() - t0)
+    return times
+
+
+def run() -> dict:
+    torch.set_num_threads(THREADS)
+    frames = test_frames()
+    results = {}
+    for name, (cfg, size) in MODELS.items():
+        built = variants(cfg, size, frames)
+        acts = {k: v for k, v in built.items() if not isinstance(v, str)}
+        pre = PreprocessConfig(image_size=size)
+        acts["(preprocessing alone)"] = lambda rgb, depth, pre=pre: (preprocess_rgb(rgb, pre), preprocess_depth(depth))
+        reference = [acts["eager fp32 (baseline)"](*f) for f in frames]
+        times = time_round_robin(acts, frames)
+        rows = []
+        for variant, act in built.items():
+            if isinstance(act, str):
+                rows.append({"variant": variant, "error": act})
+                continue
+            ms = np.array(times[variant]) * 1e3
+            diff = max(float(np.abs(act(*f) - r).max()) for f, r in zip(frames, reference, strict=True))
+            rows.append({"variant": variant, "median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90)),
+                         "max_diff": diff})  # fmt: skip
+        results[name] = {"rows": rows, "preprocess_ms": 1e3 * statistics.median(times["(preprocessing alone)"]),
+                         "action_scale": float(np.abs(reference).max())}  # fmt: skip
+    return results
+
+
+def markdown(r: dict) -> str:
+    lines = [
+        "## Policy inference latency (`policy.runtime`)",
+        "",
+        f"Batch 1, {THREADS} CPU threads, {CALLS} calls after {WARMUP} warm-up calls, the variants timed in turns; each call is the robot's step "
+        "from a 256x256 uint8 frame and a 192x256 depth map to the normalized action (preprocessing included). "
+        "Baseline (eager fp32 torch) measured in the same run. Action difference: max |variant - eager fp32| in "
+        f"normalized units (1 = one action std). Goal: <= {GOAL_RATIO}x eager and >= {GOAL_HZ:.0f} Hz.",
+    ]
+    for name, res in r.items():
+        base = next(row["median_ms"] for row in res["rows"] if "baseline" in row["variant"])
+        lines += ["", f"**{name}** (preprocessing alone: {res['preprocess_ms']:.1f} ms; largest eager output "
+                  f"{res['action_scale']:.2g})", "",
+                  "| variant | median ms | p90 ms | Hz | vs eager | max action diff | goal |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: | --- |"]  # fmt: skip
+        for row in res["rows"]:
+            if "error" in row:
+                lines.append(f"| {row['variant']} | - | - | - | - | - | {row['error']} |")
+                continue
+            ratio, hz = row["median_ms"] / base, 1e3 / row["median_ms"]
+            goal = "met" if ratio <= GOAL_RATIO and hz >= GOAL_HZ else "-"
+            lines.append(f"| {row['variant']} | {row['median_ms']:.1f} | {row['p90_ms']:.1f} | {hz:.0f} | "
+                         f"{ratio:.2f}x | {row['max_diff']:.1e} | {goal} |")  # fmt: skip
+    lines += ["", "`policy.load(path, backend=\"onnx\")` is the ONNX Runtime path for the robot server "
+              "(preprocessing in torch, as in training; tested equal to torch within 1e-4 of the action scale).", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(markdown(run()))
+    sys.exit(0)
