@@ -90,6 +90,7 @@ class PretrainConfig:
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
     amp: bool = True  # bf16 autocast on CUDA; ignored on CPU
+    threads: int = 0  # torch intra-op CPU threads per process (0: torch's default, one per core)
     resume: str | None = None  # a checkpoint path, "auto" (out_dir/last.pt when it exists), or None
     max_steps: int = 0  # stop after this many optimizer steps (0: run all epochs); for smoke runs and benchmarks
     data: DataConfig = field(default_factory=DataConfig)

@@ -68,6 +68,8 @@ class History:
 class Pretrainer:
     def __init__(self, cfg: PretrainConfig):
         self.cfg = cfg
+        if cfg.threads > 0:
+            torch.set_num_threads(cfg.threads)
         self.device = resolve_device(cfg.device)
         dist.init(self.device)
         self.rank, self.world = dist.rank(), dist.world()
@@ -279,11 +281,12 @@ class Pretrainer:
 
     # ------------------------------------------------------------ checkpoints
 
-    def state(self) -> dict:
+    def state(self, augment_states: list[torch.Tensor] | None = None) -> dict:
+        """Everything a resume needs; ``augment_states``: every rank's generator (default: this rank's)."""
         rng = _rng_state()
         if self.device.type == "cuda":
             rng["cuda"] = torch.cuda.get_rng_state(self.device)
-        rng["augment"] = [s.cpu() for s in self._gather_augment_states()]
+        rng["augment"] = augment_states or [self.augment.generator.get_state()]
         model = self.model.state_dict()
         return {
             "config": self.cfg.to_dict(),
@@ -314,11 +317,18 @@ class Pretrainer:
         torch.distributed.all_gather(parts, state.to(self.device) if self.device.type == "cuda" else state)
         return [p.cpu() for p in parts]
 
+    def _sync_buffers(self) -> None:
+        """BatchNorm statistics from rank 0 (DDP does this before each forward; the files must agree too)."""
+        if dist.active():
+            for b in self.model.buffers():
+                torch.distributed.broadcast(b, src=0)
+
     def save(self, path: Path | None = None) -> None:
         """Rank 0 writes (atomically); called on every rank in step, since the state gathers from all."""
-        state = self.state() if self.main else None
+        self._sync_buffers()
+        augment_states = self._gather_augment_states()  # a collective: every rank takes part
         if self.main:
-            checkpoint.save(path or Path(self.cfg.out_dir) / checkpoint.LAST, state)
+            checkpoint.save(path or Path(self.cfg.out_dir) / checkpoint.LAST, self.state(augment_states))
 
     def load(self, path: Path) -> None:
         state = checkpoint.read(path)

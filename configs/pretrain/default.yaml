@@ -14,6 +14,7 @@ image_size: 224
 seed: 0
 device: auto          # auto | cpu | cuda
 amp: true             # bf16 autocast on CUDA
+threads: 0            # CPU intra-op threads per process (0: one per core; 1 is faster on a busy machine)
 resume: null          # null | auto (out_dir/last.pt if present) | a checkpoint path
 max_steps: 0          # > 0: stop after this many steps (smoke runs)
 
