@@ -1,88 +1,111 @@
-"""``dobbe demo`` (what ``make demo`` runs): the Dobb-E loop on the simulated home, as far as the
-stages are built.
+"""``dobbe demo`` (what ``make demo`` runs): the whole Dobb-E loop on the simulated home.
 
-1. record 24 demonstrations (+ 4 for validation) of a task with the simulated Stick;
-2. train the gripper labeler on their ground-truth openings and convert the recordings the way a
-   user converts phone recordings (the gripper read from the frames by the model);
+1. record 24 demonstrations (+ 4 for validation) of a task with the simulated Stick (5x5 start grid);
+2. train the gripper labeler on their ground-truth openings and convert the recordings the way a user
+   converts phone recordings (``stick-data convert``, the gripper read from the frames by the model);
 3. check the dataset and print its statistics;
-4. train the policy with the ``cpu`` fine-tuning config (from scratch: no pretrained encoder yet);
-5. run it closed loop from the 10 evaluation starts -- on the simulated Stick, since the robot
-   server (IK + safety on the simulated Stretch) is not built yet -- and print a table, the
-   success rate and, as the last stdout line, a JSON summary.
-
-Every step goes through the real command lines (``sim-stick``, ``stick-data``, ``policy-train``).
+4. train the policy with the ``cpu`` fine-tuning config (from the HPR encoder ``runs/hpr/hpr_encoder.pt``
+   or ``--encoder-weights`` when there is one, else from scratch; the report says which);
+5. run it with ``robot-server`` on the simulated Stretch from the 10 evaluation starts, print a table and
+   the success rate, write the report folder (``report.md``, camera paths, frame strips, training curve),
+   and print a JSON summary as the last stdout line.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
+DEFAULT_ENCODER = Path("runs/hpr/hpr_encoder.pt")
 
-def run(out: Path, task: str, demos: int = 24, val_demos: int = 4, seed: int = 0, epochs: int | None = None,
-        starts: int = 10, size: str = "640x480", shadows: bool = True) -> int:  # fmt: skip
+
+@dataclass
+class DemoOptions:
+    task: str = "drawer_open"
+    demos: int = 24
+    val_demos: int = 4
+    seed: int = 0
+    epochs: int | None = None  # None: the cpu config's
+    starts: int = 10
+    size: str = "640x480"
+    shadows: bool = True
+    encoder_weights: Path | None = None  # an HPR export; None: DEFAULT_ENCODER when it exists
+    train_overrides: tuple[str, ...] = ()
+    eval_seeds: tuple[int, ...] = (0,)  # scene seeds the policy is evaluated on (0: the demos' scene)
+
+
+@dataclass
+class Stages:
+    """Runs named stages, timing each and printing progress lines to stderr."""
+
+    times: dict[str, float] = field(default_factory=dict)
+
+    def run(self, name: str, fn: Callable[[], object]) -> object:
+        print(f"== {name}", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        result = fn()
+        self.times[name] = round(self.times.get(name, 0.0) + time.perf_counter() - t0, 1)
+        print(f"== {name}: {self.times[name]:.0f} s", file=sys.stderr, flush=True)
+        return result
+
+
+def _check(code: int, what: str) -> None:
+    if code:
+        raise RuntimeError(f"{what} failed (exit {code})")
+
+
+def record_demos(out: Path, opts: DemoOptions, stages: Stages) -> list[Path]:
     from sim.cli import main as sim_stick  # first: chooses MuJoCo's GL backend
+
+    n = opts.demos + opts.val_demos
+    rec = out / "recordings"
+    existing = sorted(rec.glob(f"{opts.task}_*.r3d"))
+    if len(existing) < n:
+        cmd = ["record", "--task", opts.task, "--n", str(n), "--seed", str(opts.seed), "--out", str(rec),
+               "--size", opts.size] + ([] if opts.shadows else ["--no-shadows"])  # fmt: skip
+        stages.run("record", lambda: _check(sim_stick(cmd), "sim-stick record"))
+    return sorted(rec.glob(f"{opts.task}_*.r3d"))[:n]
+
+
+def build_dataset(out: Path, files: list[Path], opts: DemoOptions, stages: Stages, demos: int | None = None) -> Path:
+    """Gripper labeler + conversion of the first ``demos`` training recordings (+ the validation ones)."""
     from stick_data.cli import main as stick_data
 
-    times: dict[str, float] = {}
-    rec = out / "recordings"
-
-    def stage(name: str, fn) -> int:
-        t0 = time.perf_counter()
-        code = fn()
-        times[name] = round(time.perf_counter() - t0, 1)
-        return int(code or 0)
-
-    # The validation demos come from the same scene, after the 24 training starts of the grid.
-    n = demos + val_demos
-    record = ["record", "--task", task, "--n", str(n), "--seed", str(seed), "--out", str(rec), "--size", size]
-    if stage("record", lambda: sim_stick(record + ([] if shadows else ["--no-shadows"]))):
-        return 1
-    files = sorted(rec.glob(f"{task}_*.r3d"))[:n]
-    train, val = files[:demos], files[demos:]
+    demos = opts.demos if demos is None else demos
+    train, val = files[:demos], files[opts.demos : opts.demos + opts.val_demos]
     model = out / "gripper_labeler.pt"
-    if stage(
-        "gripper labeler", lambda: stick_data(["gripper", "train", "--data", *map(str, train), "--out", str(model)])
-    ):
-        return 1
-    dataset = out / "dataset"
-    common = ["--out", str(dataset), "--task", task, "--home", "SimHome", "--env", f"Seed{seed}",
+    if not model.exists():
+        stages.run("gripper labeler", lambda: _check(
+            stick_data(["gripper", "train", "--data", *map(str, files[: opts.demos]), "--out", str(model)]),
+            "stick-data gripper train"))  # fmt: skip
+    dataset = out / ("dataset" if demos == opts.demos else f"dataset_{demos}demos")
+    common = ["--out", str(dataset), "--task", opts.task, "--home", "SimHome", "--env", f"Seed{opts.seed}",
               "--gripper-model", str(model)]  # fmt: skip
-    if stage("convert", lambda: stick_data(["convert", *map(str, train), *common])
-             or stick_data(["convert", *map(str, val), *common, "--val"])):  # fmt: skip
-        return 1
-    if stage("check + stats", lambda: stick_data(["check", str(dataset)]) or stick_data(["stats", str(dataset)])):
-        return 1
-    sim_stick(["strip", str(train[0]), "--out", str(out / "demo_strip.png")])
-
-    summary = {}
-    overrides = [f"data.root={dataset}", f"out_dir={out / 'policy'}"] + ([f"train.epochs={epochs}"] if epochs else [])
-    if stage("policy train", lambda: summary.update(_train(overrides))):
-        return 1
-
-    results = []
-    if stage("evaluate", lambda: results.extend(_evaluate(out / "policy" / "best.pt", task, seed, starts))):
-        return 1
-    print("\nstart  success  steps  seconds (simulated)")
-    for r in results:
-        print(f"{r.start:5d}  {'yes' if r.success else 'no':>7s}  {r.steps:5d}  {r.seconds:7.1f}")
-    successes = sum(r.success for r in results)
-    print(f"success rate {successes}/{len(results)} on the simulated Stick; stage times: "
-          + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()))  # fmt: skip
-    print(f"outputs: {out} (dataset/, policy/best.pt, dataset/stats.png, demo_strip.png)")
-    report = {"task": task, "demos": demos, "successes": successes, "starts": len(results),
-              "success_rate": successes / max(1, len(results)), "evaluated_on": "simulated Stick",
-              "encoder": "small_cnn from scratch", "best_val_loss": summary.get("best_val_loss"),
-              "seconds": times}  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(report, indent=1))
-    print(json.dumps(report))
-    return 0
+    stages.run("convert", lambda: _check(stick_data(["convert", *map(str, train), *common])
+                                         or stick_data(["convert", *map(str, val), *common, "--val"]),
+                                         "stick-data convert"))  # fmt: skip
+    stages.run("check + stats", lambda: _check(stick_data(["check", str(dataset)]) or stick_data(["stats", str(dataset)]),
+                                               "stick-data check/stats"))  # fmt: skip
+    return dataset
 
 
-def _train(overrides: list[str]) -> dict:
+def encoder_overrides(opts: DemoOptions) -> tuple[list[str], str]:
+    """Fine-tuning overrides for the pretrained encoder (if any) and how the report names the encoder."""
+    path = opts.encoder_weights or (DEFAULT_ENCODER if DEFAULT_ENCODER.is_file() else None)
+    if path is None:
+        return [], "small CNN from scratch (no pretrained encoder found at runs/hpr/hpr_encoder.pt)"
+    from policy.models.loading import read_checkpoint
+
+    keys = read_checkpoint(path)["model"].keys()
+    arch = "resnet34" if any(k.endswith("layer3.5.conv1.weight") for k in keys) else "resnet18"
+    return [f"model.encoder={arch}", f"model.encoder_weights={Path(path).resolve()}"], f"{arch} from HPR {path}"
+
+
+def train_policy(dataset: Path, out: Path, overrides: list[str], stages: Stages) -> dict:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
@@ -90,34 +113,36 @@ def _train(overrides: list[str]) -> dict:
 
     config_dir = Path(train.__file__).resolve().parent.parent / "configs" / "finetune"
     with initialize_config_dir(config_dir=str(config_dir), version_base=None):
-        cfg = compose(config_name="cpu", overrides=overrides)
-    return train.run(OmegaConf.to_container(cfg, resolve=True))
+        cfg = compose(config_name="cpu", overrides=[f"data.root={dataset}", f"out_dir={out}", *overrides])
+    return stages.run("policy train", lambda: train.run(OmegaConf.to_container(cfg, resolve=True)))
 
 
-def _evaluate(checkpoint: Path, task: str, seed: int, starts: int):
-    import policy
-    from sim.stick_eval import evaluate
+def run(out: Path, opts: DemoOptions) -> dict:
+    from .evaluation import evaluate, grasp_camera_position, table
+    from .report import write_report
 
-    return evaluate(policy.load(checkpoint), task, seed=seed, starts=starts)
+    stages = Stages()
+    files = record_demos(out, opts, stages)
+    dataset = build_dataset(out, files, opts, stages)
+    from sim.cli import main as sim_stick
 
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="dobbe", description="The Dobb-E loop on the simulated home.")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    d = sub.add_parser("demo", help="record -> dataset -> policy -> closed-loop evaluation", description=__doc__)
-    d.formatter_class = argparse.RawDescriptionHelpFormatter
-    d.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder (default runs/demo)")
-    d.add_argument("--task", default="drawer_open", help="simulated task (see `sim-stick tasks`)")
-    d.add_argument("--demos", type=int, default=24, help="training demonstrations (default 24)")
-    d.add_argument("--seed", type=int, default=0, help="scene seed")
-    d.add_argument("--epochs", type=int, default=None, help="override the cpu config's epochs")
-    d.add_argument("--starts", type=int, default=10, help="evaluation starts (default 10)")
-    d.add_argument("--size", default="640x480", help="recording RGB size (default 640x480)")
-    d.add_argument("--no-shadows", action="store_true", help="render without shadows (faster)")
-    args = p.parse_args(argv)
-    return run(args.out, args.task, args.demos, seed=args.seed, epochs=args.epochs, starts=args.starts,
-               size=args.size, shadows=not args.no_shadows)  # fmt: skip
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    sim_stick(["strip", str(files[0]), "--out", str(out / "demo_strip.png")])
+    extra, encoder = encoder_overrides(opts)
+    overrides = [*extra, *([f"train.epochs={opts.epochs}"] if opts.epochs else []), *opts.train_overrides]
+    trained = train_policy(dataset, out / "policy", overrides, stages)
+    size = tuple(int(v) for v in opts.size.split("x"))
+    episodes = stages.run("evaluate (robot-server, simulated Stretch)", lambda: evaluate(
+        out / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts, out / "robot", rgb_size=size))  # fmt: skip
+    print("\n" + table(episodes))
+    successes = sum(e.result.success for e in episodes)
+    summary = {"task": opts.task, "demos": opts.demos, "successes": successes, "starts": len(episodes),
+               "success_rate": successes / max(1, len(episodes)), "evaluated_on": "simulated Stretch (robot-server)",
+               "encoder": encoder, "best_val_loss": trained.get("best_val_loss"), "seconds": stages.times}  # fmt: skip
+    grasp = grasp_camera_position(opts.task, opts.eval_seeds[0])
+    report = write_report(out / "report", summary, episodes, grasp, trained.get("history", []))
+    print(f"success rate {successes}/{len(episodes)} on the simulated Stretch; stage times: "
+          + ", ".join(f"{k} {v:.0f} s" for k, v in stages.times.items()))  # fmt: skip
+    print(f"outputs: {out} (dataset/, policy/best.pt, robot/ episode logs, {report.relative_to(out)})")
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(json.dumps(summary), flush=True)
+    return summary

@@ -59,7 +59,7 @@ def build_policy(cfg: dict) -> ActingPolicy:
     import policy
 
     torch.set_num_threads(int(cfg.get("threads", 2)))
-    return policy.load(cfg["policy"], device=cfg.get("device", "cpu"))
+    return policy.load(cfg["policy"], device=cfg.get("device", "cpu"), backend=cfg.get("policy_backend", "torch"))
 
 
 def build_robot_and_camera(cfg: dict) -> tuple[Robot, Camera, Callable[[], bool] | None]:
@@ -71,7 +71,8 @@ def build_robot_and_camera(cfg: dict) -> tuple[Robot, Camera, Callable[[], bool]
 
         env = StretchEnv(cfg["task"], seed=int(cfg.get("seed", 0)), rgb_size=tuple(cfg.get("rgb_size", (640, 480))))
         robot = SimRobot(env)
-        camera = SimCamera(env) if camera_kind in ("auto", "sim") else _camera(cfg, camera_kind)
+        faults = cfg.get("sim_depth_faults")
+        camera = SimCamera(env, depth_faults=faults) if camera_kind in ("auto", "sim") else _camera(cfg, camera_kind)
         return robot, camera, robot.success
     if kind == "stretch":
         from .backends.stretch import StretchBodyConfig, StretchBodyRobot

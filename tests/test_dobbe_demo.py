@@ -1,4 +1,5 @@
-"""A short `dobbe demo` (3 demos, 1 epoch, 2 starts): every stage's output exists and is valid."""
+"""A short `dobbe demo` (3 demos, 1 epoch, 2 starts on the simulated Stretch): every stage's output exists and
+is valid."""
 
 from __future__ import annotations
 
@@ -20,6 +21,13 @@ def test_short_demo_runs_every_stage(tmp_path):
     assert 0 <= summary["successes"] <= 2 and set(summary["seconds"]) >= {"record", "convert", "policy train"}
     assert stick_data(["check", str(out / "dataset"), "--quick"]) == 0
     assert policy.load(out / "policy" / "best.pt").method == "bc"
-    rows = [line for line in r.stdout.splitlines() if line.strip()[:1].isdigit() and ("yes" in line or "no" in line)]
-    assert len(rows) == 2
+    assert summary["evaluated_on"].startswith("simulated Stretch") and "from scratch" in summary["encoder"]
+    rows = [line for line in r.stdout.splitlines() if line.startswith("| 0 | ")]
+    assert len(rows) == 2  # one per start (seed 0)
     assert (out / "demo_strip.png").is_file() and (out / "dataset" / "stats.png").is_file()
+    report = (out / "report" / "report.md").read_text()
+    assert "success:" in report and "camera_paths.png" in report and "training_curve.png" in report
+    for png in ("camera_paths.png", "episodes_strip.png", "training_curve.png"):
+        assert (out / "report" / png).stat().st_size > 1000, png
+    logs = sorted((out / "robot" / "seed0").glob("episode_*.r3d"))
+    assert len(logs) == 2 and stick_data(["inspect", str(logs[0])]) == 0  # robot episodes read back

@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from sim.render import intrinsics
 from sim.robot_env import EVAL_STARTS, MoveResult, StretchEnv
+from sim.stick import add_depth_faults
 from sim.stretch.model import StretchJointState
 
 from ..interfaces import CameraFrame, CameraLost
@@ -53,14 +56,34 @@ class SimRobot:
         self.env.close()
 
 
-class SimCamera:
-    """The iPhone on the simulated wrist; ``fail_after`` frames make it go silent (tests of a lost camera)."""
+DEPTH_FAULTS = ("lidar", "reflective")
 
-    def __init__(self, env: StretchEnv, fail_after: int | None = None):
+
+def reflective_depth(depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A shiny fixture front: the LiDAR sees the reflected room, 0.3-1 m too far, over the middle of the view
+    (the paper's failure on reflective surfaces)."""
+    d = depth.copy()
+    rows, cols = d.shape
+    r0, c0 = int(rng.integers(rows // 6, rows // 3)), int(rng.integers(cols // 6, cols // 3))
+    d[r0 : rows - r0, c0 : cols - c0] += rng.uniform(0.3, 1.0)
+    return d
+
+
+class SimCamera:
+    """The iPhone on the simulated wrist. ``fail_after`` frames make it go silent (tests of a lost camera);
+    ``depth_faults`` corrupts depth: ``lidar`` (noise, holes, edge bleeding as in the Stick's recordings)
+    or ``reflective`` (a wrong, too-far patch, as a reflective surface gives)."""
+
+    def __init__(self, env: StretchEnv, fail_after: int | None = None, depth_faults: str | None = None,
+                 seed: int = 0):  # fmt: skip
         if env.camera is None:
             raise ValueError("the StretchEnv was built with render=False: no camera")
+        if depth_faults not in (None, *DEPTH_FAULTS):
+            raise ValueError(f"depth_faults must be one of {DEPTH_FAULTS} or None, got {depth_faults!r}")
         self.env = env
         self.fail_after = fail_after
+        self.depth_faults = depth_faults
+        self.rng = np.random.default_rng(seed)
         self.frames = 0
         w, h = env.camera.rgb_size
         self.k = intrinsics(env.model, env.camera.camera, w, h)
@@ -70,6 +93,10 @@ class SimCamera:
             raise CameraLost(f"simulated camera stopped after {self.frames} frames")
         self.frames += 1
         rgb, depth = self.env.camera.render(self.env.data)
+        if self.depth_faults == "lidar":
+            depth = add_depth_faults(depth, self.rng)[0]
+        elif self.depth_faults == "reflective":
+            depth = reflective_depth(depth, self.rng)
         return CameraFrame(rgb, depth, time.monotonic(), self.k)
 
     def close(self) -> None:

@@ -1,0 +1,110 @@
+"""``dobbe``: the whole loop on the simulated home. ``demo`` (what ``make demo`` runs), ``eval`` (any checkpoint
+on the simulated Stretch), ``suite`` (every task family -> docs/results.md), ``ablate NAME``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .demo import DemoOptions
+
+RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results.md"
+
+
+def _options(args: argparse.Namespace) -> DemoOptions:
+    return DemoOptions(task=args.task, demos=args.demos, seed=args.seed, epochs=args.epochs, starts=args.starts,
+                       size=args.size, shadows=not args.no_shadows, encoder_weights=args.encoder_weights,
+                       eval_seeds=tuple(args.eval_seeds))  # fmt: skip
+
+
+def _common(p: argparse.ArgumentParser, out: str) -> None:
+    p.add_argument("--out", type=Path, default=Path(out), help=f"output folder (default {out})")
+    p.add_argument("--task", default="drawer_open", help="simulated task (see `sim-stick tasks`)")
+    p.add_argument("--demos", type=int, default=24, help="training demonstrations (default 24)")
+    p.add_argument("--seed", type=int, default=0, help="scene seed of the demonstrations")
+    p.add_argument("--eval-seeds", type=int, nargs="+", default=[0], help="scene seeds to evaluate on (default 0)")
+    p.add_argument("--epochs", type=int, default=None, help="override the cpu config's epochs")
+    p.add_argument("--starts", type=int, default=10, help="evaluation starts per seed (default 10)")
+    p.add_argument("--size", default="640x480", help="camera RGB size (default 640x480)")
+    p.add_argument("--no-shadows", action="store_true", help="render without shadows (faster)")
+    p.add_argument("--encoder-weights", type=Path, default=None, help="HPR encoder to fine-tune from")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .demo import __doc__ as demo_doc
+    from .experiments import ABLATIONS
+
+    p = argparse.ArgumentParser(prog="dobbe", description="The Dobb-E loop on the simulated home.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    d = sub.add_parser("demo", help="record -> dataset -> policy -> robot-server on the simulated Stretch",
+                       description=demo_doc, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    _common(d, "runs/demo")
+    e = sub.add_parser("eval", help="evaluate a checkpoint on the simulated Stretch from the 10 starts")
+    e.add_argument("checkpoint", type=Path)
+    e.add_argument("--task", default="drawer_open")
+    e.add_argument("--starts", type=int, default=10)
+    e.add_argument("--seeds", type=int, nargs="+", default=[0], help="scene seeds (default 0)")
+    e.add_argument("--out", type=Path, default=None, help="episode logs and report folder (default: none)")
+    e.add_argument("--size", default="640x480")
+    e.add_argument("--backend", default="torch", choices=("torch", "onnx"))
+    e.add_argument("--depth-faults", default=None, choices=("lidar", "reflective"))
+    s = sub.add_parser("suite", help="every sim task family -> a results table in docs/results.md")
+    _common(s, "runs/suite")
+    s.add_argument("--tasks", nargs="+", default=None, help="subset of task families")
+    s.add_argument("--results", type=Path, default=RESULTS)
+    a = sub.add_parser("ablate", help="one ablation: " + ", ".join(f"{k} ({v})" for k, v in ABLATIONS.items()))
+    a.add_argument("name", choices=sorted(ABLATIONS))
+    _common(a, "runs/ablate")
+    a.add_argument("--results", type=Path, default=RESULTS)
+    args = p.parse_args(argv)
+
+    if args.command == "demo":
+        from .demo import run
+
+        run(args.out, _options(args))
+        return 0
+    if args.command == "eval":
+        return _eval(args)
+    from .experiments import ablate, append_results, rows_table, suite
+
+    if args.command == "suite":
+        rows = suite(args.out, _options(args), args.tasks)
+        body = rows_table(rows, first="task")
+        mean = sum(r["successes"] / r["starts"] for r in rows) / len(rows)
+        body += f"\n\nAverage over the task families: **{100 * mean:.0f} %**."
+        append_results(args.results, "Task suite (dobbe suite)", body)
+    else:
+        opts = _options(args)
+        rows = ablate(args.name, args.out / args.name, opts)
+        body = f"{ABLATIONS[args.name]} on `{opts.task}`.\n\n" + rows_table(rows)
+        append_results(args.results, f"Ablation: {args.name}", body)
+    print(body)
+    print(json.dumps(rows))
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from .evaluation import evaluate, table
+
+    size = tuple(int(v) for v in args.size.split("x"))
+    episodes = evaluate(args.checkpoint, args.task, tuple(args.seeds), args.starts, args.out, rgb_size=size,
+                        backend=args.backend, depth_faults=args.depth_faults)  # fmt: skip
+    print(table(episodes))
+    successes = sum(e.result.success for e in episodes)
+    summary = {"checkpoint": str(args.checkpoint), "task": args.task, "seeds": args.seeds, "starts": args.starts,
+               "episodes": len(episodes), "successes": successes, "success_rate": successes / max(1, len(episodes))}  # fmt: skip
+    if args.out is not None:
+        from .evaluation import grasp_camera_position
+        from .report import write_report
+
+        grasp = grasp_camera_position(args.task, args.seeds[0])
+        write_report(args.out / "report", {**summary, "starts": len(episodes), "evaluated_on": "simulated Stretch",
+                                           "encoder": "see checkpoint"}, episodes, grasp, [])  # fmt: skip
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
