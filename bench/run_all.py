@@ -51,6 +51,7 @@ BENCHMARKS = {  # name -> (module, needs a work folder)
     "ik": ("bench_ik", False),
     "loop": ("bench_loop", False),
     "loader": ("bench_loader", True),
+    "pretrain": ("bench_pretrain", True),
     "train": ("bench_train", True),
     "infer": ("bench_infer", False),
 }
