@@ -23,6 +23,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -91,19 +92,21 @@ def build_cache(root: Path, cache: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, sum(store.lengths())
 
 
+def _forever(loader: DataLoader) -> Iterator[torch.Tensor]:
+    """uint8 frame batches, epoch after epoch."""
+    while True:
+        for frames, _ in loader:
+            yield frames
+
+
 def pipeline_images_per_s(loader: DataLoader, device: torch.device, batches: int) -> float:
     augment = TwoViewAugment(AugmentConfig(), SIZE, seed=0).to(device)
-    it = iter(loader)
-    augment(next(it)[0].to(device))  # warm-up
+    it = _forever(loader)
+    augment(next(it).to(device))  # warm-up
     _sync(device)
     n, t0 = 0, time.perf_counter()
     for _ in range(batches):
-        try:
-            frames, _ = next(it)
-        except StopIteration:
-            it = iter(loader)
-            frames, _ = next(it)
-        v1, v2 = augment(frames.to(device, non_blocking=True))
+        v1, v2 = augment(next(it).to(device, non_blocking=True))
         n += len(v1)
     _sync(device)
     return n / (time.perf_counter() - t0)
@@ -127,20 +130,15 @@ class _Utilization(threading.Thread):
 def end_to_end(loader: DataLoader, device: torch.device, steps: int) -> tuple[float, float | None]:
     model, optimizer = _model(device)
     augment = TwoViewAugment(AugmentConfig(), SIZE, seed=0).to(device)
-    it = iter(loader)
-    _step(model, optimizer, *augment(next(it)[0].to(device)))
+    it = _forever(loader)
+    _step(model, optimizer, *augment(next(it).to(device)))
     _sync(device)
     util = _Utilization(device) if device.type == "cuda" else None
     if util:
         util.start()
     t0 = time.perf_counter()
     for _ in range(steps):
-        try:
-            frames, _ = next(it)
-        except StopIteration:
-            it = iter(loader)
-            frames, _ = next(it)
-        _step(model, optimizer, *augment(frames.to(device, non_blocking=True)))
+        _step(model, optimizer, *augment(next(it).to(device, non_blocking=True)))
     _sync(device)
     seconds = time.perf_counter() - t0
     gpu = None

@@ -73,6 +73,8 @@ class Pretrainer:
         self.device = resolve_device(cfg.device)
         dist.init(self.device)
         self.rank, self.world = dist.rank(), dist.world()
+        cfg.out_dir = str(dist.broadcast_object(cfg.out_dir))  # ranks resolve ${now:...} a moment apart
+        Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
         self.main = self.rank == 0
         torch.manual_seed(cfg.seed)  # identical initial weights on every rank (DDP broadcasts them too)
 
@@ -357,7 +359,6 @@ class Pretrainer:
 
 def run(cfg: PretrainConfig) -> dict:
     """Train (or resume) and export; returns the summary. Joins and leaves the process group."""
-    Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
     try:
         return Pretrainer(cfg).fit()
     finally:
