@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         append_results(args.results, "Task suite (dobbe suite)", body)
     else:
         opts = _options(args)
-        rows = ablate(args.name, args.out / args.name, opts)
+        rows = ablate(args.name, args.out, opts)
         body = f"{ABLATIONS[args.name]} on `{opts.task}`.\n\n" + rows_table(rows)
         append_results(args.results, f"Ablation: {args.name}", body)
     print(body)

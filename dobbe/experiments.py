@@ -34,12 +34,14 @@ def _variant(out: Path, dataset: Path, opts: DemoOptions, name: str, overrides: 
             "end_reasons": [e.result.end_reason for e in episodes]}  # fmt: skip
 
 
-def ablate(name: str, out: Path, opts: DemoOptions) -> list[dict]:
+def ablate(name: str, base: Path, opts: DemoOptions) -> list[dict]:
+    """Recordings and datasets live in ``base`` and are shared by every ablation; variants in ``base/name``."""
     if name not in ABLATIONS:
         raise ValueError(f"unknown ablation {name!r}; one of {sorted(ABLATIONS)}")
     stages = Stages()
-    files = record_demos(out, opts, stages)
-    dataset = build_dataset(out, files, opts, stages)
+    files = record_demos(base, opts, stages)
+    dataset = build_dataset(base, files, opts, stages)
+    out = base / name
     epochs = [f"train.epochs={opts.epochs}"] if opts.epochs else []
     rows = []
     if name == "depth":
@@ -47,7 +49,7 @@ def ablate(name: str, out: Path, opts: DemoOptions) -> list[dict]:
             rows.append(_variant(out, dataset, opts, label, [*epochs, f"model.use_depth={use}"], stages))
     elif name == "demos":
         for n in (6, 12, opts.demos):
-            data = build_dataset(out, files, opts, stages, demos=n)
+            data = build_dataset(base, files, opts, stages, demos=n)
             row = _variant(out, data, opts, f"{n} demos", epochs, stages)
             rows.append(row)
     elif name == "vinn":

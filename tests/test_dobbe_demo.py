@@ -31,3 +31,16 @@ def test_short_demo_runs_every_stage(tmp_path):
         assert (out / "report" / png).stat().st_size > 1000, png
     logs = sorted((out / "robot" / "seed0").glob("episode_*.r3d"))
     assert len(logs) == 2 and stick_data(["inspect", str(logs[0])]) == 0  # robot episodes read back
+
+
+def test_results_sections_are_replaced_not_duplicated(tmp_path):
+    from dobbe.experiments import append_results, rows_table
+
+    path = tmp_path / "results.md"
+    rows = [{"variant": "rgb-d", "successes": 9, "starts": 10, "train_seconds": 150.0}]
+    append_results(path, "Ablation: depth", rows_table(rows))
+    append_results(path, "Task suite", "| task |")
+    append_results(path, "Ablation: depth", rows_table([{**rows[0], "successes": 7}]))
+    text = path.read_text()
+    assert text.count("## Ablation: depth") == 1 and "| rgb-d |  | 7/10 | 150 |" in text and "9/10" not in text
+    assert "## Task suite" in text and "cores" in text
