@@ -8,7 +8,9 @@ Implementations: ``backends.sim`` (the MuJoCo Stretch and its wrist camera), ``b
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -17,6 +19,14 @@ from sim.robot_env import MoveResult  # reached, seconds, joints: one record for
 from sim.stretch.model import StretchJointState
 
 __all__ = ["CameraFrame", "CameraLost", "Camera", "MoveResult", "Robot", "StretchJointState"]
+
+
+def hardware_module(name: str, needed_for: str, install: str) -> ModuleType:
+    """Import a hardware driver package on first use, with an error saying what to install where."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as e:
+        raise RuntimeError(f"{needed_for} needs {install}") from e
 
 
 class CameraLost(RuntimeError):

@@ -10,7 +10,6 @@ stretch_body's calibration homing (run ``stretch_robot_home.py`` once after powe
 
 from __future__ import annotations
 
-import importlib
 import time
 from dataclasses import dataclass
 
@@ -18,6 +17,8 @@ import numpy as np
 
 from sim.robot_env import EVAL_STARTS, MoveResult
 from sim.stretch.model import GRIPPER_RANGE, StretchJointState
+
+from ..interfaces import hardware_module
 
 WRIST_JOINTS = ("wrist_yaw", "wrist_pitch", "wrist_roll")
 GRIPPER_JOINT = "stretch_gripper"
@@ -37,11 +38,8 @@ class StretchBodyRobot:
     def __init__(self, config: StretchBodyConfig = StretchBodyConfig(), robot: object | None = None):
         self.config = config
         if robot is None:
-            try:
-                robot_module = importlib.import_module("stretch_body.robot")
-            except ImportError as e:
-                raise RuntimeError("robot=stretch needs Hello Robot's stretch_body on the robot's computer "
-                                   "(pip install hello-robot-stretch-body)") from e  # fmt: skip
+            robot_module = hardware_module("stretch_body.robot", "robot=stretch", "Hello Robot's stretch_body on "
+                                           "the robot's computer (pip install hello-robot-stretch-body)")  # fmt: skip
             robot = robot_module.Robot()
             if not robot.startup():
                 raise RuntimeError("stretch_body: robot startup failed (is another process using the robot?)")

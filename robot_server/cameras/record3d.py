@@ -8,7 +8,6 @@ converter did). The original assumed portrait phones and broke on landscape ones
 
 from __future__ import annotations
 
-import importlib
 import threading
 import time
 
@@ -16,7 +15,7 @@ import numpy as np
 
 from stick_data.image import to_landscape_rgb
 
-from ..interfaces import CameraFrame, CameraLost
+from ..interfaces import CameraFrame, CameraLost, hardware_module
 
 
 def to_landscape_depth(depth: np.ndarray, portrait: bool) -> np.ndarray:
@@ -29,11 +28,8 @@ class Record3DCamera:
 
     def __init__(self, device_index: int = 0, stream: object | None = None, devices: list | None = None):
         if stream is None:
-            try:
-                record3d = importlib.import_module("record3d")
-            except ImportError as e:
-                raise RuntimeError("camera=record3d needs the record3d package (pip install record3d) and the "
-                                   "Record3D app streaming over USB") from e  # fmt: skip
+            record3d = hardware_module("record3d", "camera=record3d", "the record3d package (pip install record3d) "
+                                       "and the Record3D app streaming over USB")  # fmt: skip
             devices = record3d.Record3DStream.get_connected_devices() if devices is None else devices
             if not devices:
                 raise CameraLost("no iPhone found: connect it by USB and start USB streaming in Record3D")
