@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--seeds", type=int, nargs="+", default=[0], help="scene seeds (default 0)")
     e.add_argument("--out", type=Path, default=None, help="episode logs and report folder (default: none)")
     e.add_argument("--size", default="640x480")
-    e.add_argument("--backend", default="torch", choices=("torch", "onnx"))
+    e.add_argument("--backend", default="auto", choices=("auto", "torch", "onnx"))
     e.add_argument("--depth-faults", default=None, choices=("lidar", "reflective"))
     s = sub.add_parser("suite", help="every sim task family -> a results table in docs/results.md")
     _common(s, "runs/suite")

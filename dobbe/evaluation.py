@@ -27,7 +27,7 @@ class Episode:
 
 
 def evaluate(checkpoint: str | Path, task: str, seeds: tuple[int, ...] = (0,), starts: int = 10,
-             out: Path | None = None, rgb_size: tuple[int, int] = (640, 480), backend: str = "torch",
+             out: Path | None = None, rgb_size: tuple[int, int] = (640, 480), backend: str = "auto",
              safety: dict | None = None, depth_faults: str | None = None,
              progress: bool = True) -> list[Episode]:  # fmt: skip
     from robot_server.runner import build_session, run_one
