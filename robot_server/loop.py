@@ -161,6 +161,11 @@ class ControlLoop:
                     result.end_reason = "rejected"
                     self.robot.hold()
                     break
+        except BaseException:  # an error (or Ctrl-C) mid-episode: stop the robot, drop the half-written log
+            self.robot.hold()
+            if recorder is not None:
+                recorder.abort()
+            raise
         finally:
             result.seconds = time.perf_counter() - t0
         if recorder is not None:

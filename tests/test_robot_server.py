@@ -265,3 +265,18 @@ def test_episodes_are_logged_as_readable_recordings(env, kin, tmp_path):
         c2w = r.metadata.camera_to_world()
     steps = [np.linalg.norm(c2w[i + 1, :3, 3] - c2w[i, :3, 3]) for i in range(2)]
     np.testing.assert_allclose(steps, 0.02, atol=0.002)  # the logged poses are the executed motion
+
+
+def test_an_error_mid_episode_holds_the_robot_and_leaves_no_partial_log(env, kin, tmp_path):
+    class Broken(ScriptedPolicy):
+        def act(self, rgb, depth=None):
+            if self.calls == 1:
+                raise RuntimeError("policy crashed")
+            return super().act(rgb, depth)
+
+    env.reset(0)
+    recorder = EpisodeRecorder(tmp_path, "episode_000")
+    loop = make_loop(env, kin, Broken(dataset_action(pose.make_transform(np.eye(3), [0.0, 0.0, -0.02]))))
+    with pytest.raises(RuntimeError, match="policy crashed"):
+        loop.run_episode(0, recorder=recorder)
+    assert list(tmp_path.iterdir()) == []  # neither the .r3d nor a temporary file stays behind
