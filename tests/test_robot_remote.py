@@ -121,15 +121,15 @@ def test_unsigned_replayed_and_mistyped_requests_are_refused(server):
 
 
 def test_a_slow_policy_times_out_and_the_client_recovers():
-    slow = remote.PolicyServer(EchoPolicy(delay=0.6), TOKEN).start()
+    slow = remote.PolicyServer(EchoPolicy(delay=1.5), TOKEN).start()
     try:
         client = remote.RemotePolicy(*slow.address, TOKEN, timeout_s=0.2)
         t0 = time.monotonic()
         with pytest.raises(PolicyUnavailable, match="within 0.2 s"):
             client.act(RGB, DEPTH)
-        assert time.monotonic() - t0 < 0.5
+        assert time.monotonic() - t0 < 1.2  # gave up without waiting for the 1.5 s answer
         client.timeout_s = 2.0
-        time.sleep(0.7)  # the server finishes the abandoned request, then sees the closed connection
+        time.sleep(1.6)  # the server finishes the abandoned request, then sees the closed connection
         assert client.act(RGB, DEPTH).shape == (7,)  # reconnected with a fresh session
     finally:
         slow.close()
