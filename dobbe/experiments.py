@@ -26,10 +26,11 @@ ABLATIONS = {
 def _variant(out: Path, dataset: Path, opts: DemoOptions, name: str, overrides: list[str], stages: Stages,
              depth_faults: str | None = None) -> dict:  # fmt: skip
     trained = train_policy(dataset, out / name / "policy", overrides, stages)
+    demos = len({p.parent for p in dataset.rglob("labels.json") if not p.parent.parent.name.endswith("_val")})
     size = tuple(int(v) for v in opts.size.split("x"))
     episodes = evaluate(out / name / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts,
                         out / name / "robot", rgb_size=size, depth_faults=depth_faults)  # fmt: skip
-    return {"variant": name, "successes": sum(e.result.success for e in episodes), "starts": len(episodes),
+    return {"variant": name, "demos": demos, "successes": sum(e.result.success for e in episodes), "starts": len(episodes),
             "train_seconds": round(trained.get("seconds", 0.0), 1),
             "end_reasons": [e.result.end_reason for e in episodes]}  # fmt: skip
 
@@ -69,7 +70,7 @@ def ablate(name: str, base: Path, opts: DemoOptions) -> list[dict]:
         for faults in (None, "lidar", "reflective"):
             episodes = evaluate(out / "clean" / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts,
                                 out / f"test_{faults or 'clean'}", rgb_size=size, depth_faults=faults)  # fmt: skip
-            rows.append({"variant": f"test depth: {faults or 'clean'}", "starts": len(episodes),
+            rows.append({"variant": f"test depth: {faults or 'clean'}", "starts": len(episodes), "demos": opts.demos,
                          "successes": sum(e.result.success for e in episodes),
                          "train_seconds": round(trained.get("seconds", 0.0), 1),
                          "end_reasons": [e.result.end_reason for e in episodes]})  # fmt: skip
@@ -86,7 +87,7 @@ def suite(out: Path, opts: DemoOptions, task_names: list[str] | None = None) -> 
         files = record_demos(out / task, o, stages)
         dataset = build_dataset(out / task, files, o, stages)
         row = _variant(out / task, dataset, o, "bc", [f"train.epochs={o.epochs}"] if o.epochs else [], stages)
-        rows.append({"task": task, "demos": o.demos, **row})
+        rows.append({"task": task, **row})
     return rows
 
 
