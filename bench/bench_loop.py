@@ -51,6 +51,8 @@ def _measure(env: StretchEnv, infer, pre: PreprocessConfig, stats: ActionStats, 
     out = {s: float(np.median(v)) for s, v in times.items()}
     totals = np.sum([times[s] for s in STAGES], axis=0)
     out["total"], out["total_p90"] = float(np.median(totals)), float(np.percentile(totals, 90))
+    compute = np.sum([times[s] for s in STAGES[1:]], axis=0)  # what the robot's computer spends after a frame
+    out["compute"], out["compute_p90"] = float(np.median(compute)), float(np.percentile(compute, 90))
     return out
 
 
@@ -83,7 +85,10 @@ Median over {r["steps"]} steps on the simulated Stretch (`bench/bench_loop.py`),
 | --- | --- | --- |
 {rows}
 | **total** (p90) | **{e["total"]:.1f}** ({e["total_p90"]:.1f}) | **{o["total"]:.1f}** ({o["total_p90"]:.1f}) |
+| after the frame: preprocess to command (p90) | {e["compute"]:.1f} ({e["compute_p90"]:.1f}) | {o["compute"]:.1f} ({o["compute_p90"]:.1f}) |
 
-ONNX loop / eager loop: **{o["total"] / e["total"]:.2f}x**; {1000 / o["total"]:.1f} Hz, which {verdict} the
-100 ms (10 Hz) goal of the original's loop.
+ONNX loop / eager loop: **{o["total"] / e["total"]:.2f}x**; {1000 / o["total"]:.1f} Hz with the sim's render, which
+{verdict} the 100 ms (10 Hz) goal of the original's loop. The render is the simulator's cost (the whole
+Stretch is drawn, twice: RGB and depth); on the robot the frame arrives from the phone, and what the
+robot's computer spends after it is {o["compute"]:.1f} ms ({1000 / o["compute"]:.0f} Hz).
 """
