@@ -55,6 +55,21 @@ def to_landscape_rgb(rgb: np.ndarray, portrait: bool) -> np.ndarray:
     return cv2.rotate(rgb, cv2.ROTATE_90_CLOCKWISE) if portrait else rgb
 
 
+def to_landscape_plane(plane: np.ndarray, portrait: bool) -> np.ndarray:
+    """A depth or confidence plane turned like its RGB frame (90 degrees clockwise when portrait)."""
+    return np.ascontiguousarray(np.rot90(plane, -1)) if portrait else plane
+
+
+def to_landscape_intrinsics(k: np.ndarray, height: int, portrait: bool) -> np.ndarray:
+    """K after the same turn: 90 degrees clockwise maps pixel (u, v) to (H - 1 - v, u), H the portrait
+    frame's height."""
+    k = np.asarray(k, dtype=np.float64)
+    if not portrait:
+        return k.copy()
+    fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+    return np.array([[fy, 0.0, height - 1 - cy], [0.0, fx, cx], [0.0, 0.0, 1.0]])
+
+
 def resize_to_model(rgb: np.ndarray, size: int = MODEL_FRAME_SIZE) -> np.ndarray:
     """Squash an RGB frame to ``size`` x ``size``: box-filter halvings, then one bilinear step."""
     h, w = rgb.shape[:2]

@@ -88,13 +88,8 @@ class R3DMetadata:
 
     @property
     def landscape_intrinsics(self) -> np.ndarray:
-        """K of the frames after the orientation fix (rotating 90 degrees clockwise maps
-        pixel (u, v) to (H - 1 - v, u))."""
-        k = self.intrinsics
-        if not self.portrait:
-            return k.copy()
-        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
-        return np.array([[fy, 0.0, self.height - 1 - cy], [0.0, fx, cx], [0.0, 0.0, 1.0]])
+        """K of the frames after the orientation fix (``image.to_landscape_intrinsics``)."""
+        return image.to_landscape_intrinsics(self.intrinsics, self.height, self.portrait)
 
     def camera_to_world(self) -> np.ndarray:
         return pose.r3d_pose_to_matrix(self.poses)
@@ -279,7 +274,7 @@ class R3DReader:
         if len(raw) != expected:
             raise FrameError(f"{name}: {len(raw)} bytes, expected {expected} for {md.depth_width}x{md.depth_height}")
         plane = np.frombuffer(raw, dtype=dtype).reshape(md.depth_height, md.depth_width)
-        return np.ascontiguousarray(np.rot90(plane, -1)) if md.portrait else plane
+        return image.to_landscape_plane(plane, md.portrait)
 
 
 class R3DWriter:

@@ -1,8 +1,8 @@
 """The iPhone on the wrist, streamed over USB by the Record3D app through the ``record3d`` package.
 
 Frames are turned into the training orientation exactly as ``stick_data`` turns recordings: portrait
-phones rotated 90 degrees clockwise (RGB and depth alike, ``stick_data.image.to_landscape_rgb`` and the
-reader's depth rotation), any depth size kept (``policy.preprocess`` resizes it to 192x256 as the
+phones rotated 90 degrees clockwise (RGB, depth and K alike, with the ``stick_data.image`` functions the
+recording reader uses), any depth size kept (``policy.preprocess`` resizes it to 192x256 as the
 converter did). The original assumed portrait phones and broke on landscape ones.
 """
 
@@ -13,14 +13,9 @@ import time
 
 import numpy as np
 
-from stick_data.image import to_landscape_rgb
+from stick_data.image import to_landscape_intrinsics, to_landscape_plane, to_landscape_rgb
 
 from ..interfaces import CameraFrame, CameraLost, hardware_module
-
-
-def to_landscape_depth(depth: np.ndarray, portrait: bool) -> np.ndarray:
-    """Depth (or confidence) rotated like its RGB frame (as ``stick_data.r3d`` does for recordings)."""
-    return np.ascontiguousarray(np.rot90(depth, -1)) if portrait else depth
 
 
 class Record3DCamera:
@@ -67,18 +62,16 @@ class Record3DCamera:
         if rgb.ndim != 3 or rgb.shape[2] != 3 or depth.ndim != 2:
             raise CameraLost(f"unexpected stream shapes rgb {rgb.shape}, depth {depth.shape}")
         portrait = rgb.shape[0] > rgb.shape[1]
-        k = self._intrinsics(rgb.shape[1], rgb.shape[0], portrait)
-        return CameraFrame(to_landscape_rgb(rgb, portrait), to_landscape_depth(depth, portrait), stamp, k)
+        k = self._intrinsics(rgb.shape[0], portrait)
+        return CameraFrame(to_landscape_rgb(rgb, portrait), to_landscape_plane(depth, portrait), stamp, k)
 
-    def _intrinsics(self, width: int, height: int, portrait: bool) -> np.ndarray | None:
+    def _intrinsics(self, height: int, portrait: bool) -> np.ndarray | None:
         try:
             c = self.stream.get_intrinsic_mat_coeffs()
         except AttributeError:
             return None
-        fx, fy, tx, ty = float(c.fx), float(c.fy), float(c.tx), float(c.ty)
-        if portrait:  # 90 degrees clockwise: x' = (h - 1) - y, y' = x
-            fx, fy, tx, ty = fy, fx, (height - 1) - ty, tx
-        return np.array([[fx, 0.0, tx], [0.0, fy, ty], [0.0, 0.0, 1.0]])
+        k = np.array([[float(c.fx), 0.0, float(c.tx)], [0.0, float(c.fy), float(c.ty)], [0.0, 0.0, 1.0]])
+        return to_landscape_intrinsics(k, height, portrait)
 
     def close(self) -> None:
         disconnect = getattr(self.stream, "disconnect", None)
