@@ -26,7 +26,7 @@ from .data import ActionStats
 from .models import VINN, BCPolicy, build_encoder
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
 
-BACKENDS = ("torch", "onnx")
+BACKENDS = ("torch", "onnx", "auto")  # auto: onnx where it applies and is installed, else torch
 ONNX_THREADS = 2  # the robot's CPU budget (intra-op threads)
 ONNX_OPSET = 17
 # |onnx - torch| <= ONNX_TOLERANCE * (1 + |action|) per normalized action value, i.e. about 1e-4 of the
@@ -153,11 +153,21 @@ def _onnx_model(path: Path, model: torch.nn.Module, pre: PreprocessConfig) -> On
     return OnnxModel(target)
 
 
+def _onnx_installed() -> bool:
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None for m in ("onnx", "onnxruntime"))
+
+
 def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: str = "torch") -> Policy:
-    """A ``Policy`` from a checkpoint; ``backend="onnx"`` runs a BC network with ONNX Runtime on the CPU."""
+    """A ``Policy`` from a checkpoint; ``backend="onnx"`` runs a BC network with ONNX Runtime on the CPU,
+    ``backend="auto"`` does so whenever the policy is BC, runs on the CPU and onnx/onnxruntime are installed."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     payload = checkpoint.read(path, map_location=device)
+    if backend == "auto":
+        cpu = torch.device(device).type == "cpu"
+        backend = "onnx" if payload["method"] == "bc" and cpu and _onnx_installed() else "torch"
     model = build_model(payload["method"], payload["config"]["model"])
     try:
         model.load_state_dict(payload["model"])

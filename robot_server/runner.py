@@ -59,22 +59,8 @@ def build_policy(cfg: dict) -> ActingPolicy:
     import policy
 
     torch.set_num_threads(int(cfg.get("threads", 2)))
-    device, backend = cfg.get("device", "cpu"), cfg.get("policy_backend", "auto")
-    if backend == "auto":
-        backend = "onnx" if _onnx_usable(cfg["policy"], device) else "torch"
-    return policy.load(cfg["policy"], device=device, backend=backend)
-
-
-def _onnx_usable(checkpoint: str, device: str) -> bool:
-    """ONNX Runtime is the fastest CPU path for BC networks (actions within 1e-4 of torch's): use it when the
-    policy runs on the CPU, is a BC network, and onnx + onnxruntime are installed."""
-    import importlib.util
-
-    from policy import checkpoint as ckpt
-
-    if device != "cpu" or any(importlib.util.find_spec(m) is None for m in ("onnx", "onnxruntime")):
-        return False
-    return ckpt.read(checkpoint).get("method") == "bc"
+    # auto: ONNX Runtime, the fastest CPU path for BC networks (actions within 1e-4 of torch's), when it applies
+    return policy.load(cfg["policy"], device=cfg.get("device", "cpu"), backend=cfg.get("policy_backend", "auto"))
 
 
 def build_robot_and_camera(cfg: dict) -> tuple[Robot, Camera, Callable[[], bool] | None]:

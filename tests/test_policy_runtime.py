@@ -86,3 +86,7 @@ def test_onnx_export_is_cached_per_checkpoint_content(tmp_path):
 def test_unknown_backend_is_refused(tmp_path):
     with pytest.raises(ValueError, match="backend"):
         policy.load(make_checkpoint(tmp_path / "best.pt"), backend="tensorrt")
+
+
+def test_auto_backend_picks_onnx_for_bc_on_the_cpu(tmp_path):
+    assert policy.load(make_checkpoint(tmp_path / "best.pt"), backend="auto").backend == "onnx"
