@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from .episode_log import EpisodeRecorder
-from .interfaces import Camera, CameraFrame, CameraLost, Robot
+from .interfaces import Camera, CameraFrame, CameraLost, Robot, StretchJointState
 from .kinematics import StretchKinematics
 from .planner import MotionPlanner, StepPlan
 
@@ -152,7 +152,8 @@ class ControlLoop:
                     break
                 result.records.append(record)
                 result.steps = i + 1
-                result.camera_path.append(self.kinematics.camera_pose(self.robot.joints())[:3, 3].tolist())
+                after = StretchJointState(**record.joints_after)  # as read at the end of the step
+                result.camera_path.append(self.kinematics.camera_pose(after)[:3, 3].tolist())
                 rejected = 0 if record.executed else rejected + 1
                 if success is not None and success():
                     result.success, result.end_reason = True, "success"

@@ -36,6 +36,17 @@ EVAL_STARTS: tuple[tuple[float, float], ...] = (
 POSITION_TOL, ANGLE_TOL = 0.005, 0.02  # "reached": metres, radians
 
 
+def arrived(name: str, target: float, now: float, before: float, position_tol: float = POSITION_TOL,
+            angle_tol: float = ANGLE_TOL, still_tol: float = 1e-4) -> bool:  # fmt: skip
+    """A commanded joint has arrived: it is still, and within tolerance of its target; the gripper only has to
+    stop, since a grasped object stops it short. Shared by the simulated and the real robot."""
+    still = abs(now - before) < still_tol
+    if name == "gripper":
+        return still
+    tol = position_tol if name in ("base_x", "lift", "arm") else angle_tol
+    return abs(now - target) < tol and still
+
+
 @lru_cache(maxsize=1)
 def _zero_wrist() -> tuple[np.ndarray, np.ndarray]:
     """W's position and orientation in the base frame with every joint at zero (from the model)."""
@@ -141,18 +152,10 @@ class StretchEnv:
         while self.data.time - t_start < timeout:
             mujoco.mj_step(self.model, self.data, nstep=20)
             now = self.joints().as_dict()
-            if all(self._done(name, value, now[name], previous[name]) for name, value in goal.items()):
+            if all(arrived(name, value, now[name], previous[name]) for name, value in goal.items()):
                 return MoveResult(True, self.data.time - t_start, self.joints())
             previous = now
         return MoveResult(False, self.data.time - t_start, self.joints())
-
-    @staticmethod
-    def _done(name: str, target: float, now: float, before: float) -> bool:
-        still = abs(now - before) < 1e-4
-        if name == "gripper":
-            return still
-        tol = POSITION_TOL if name in ("base_x", "lift", "arm") else ANGLE_TOL
-        return abs(now - target) < tol and still
 
     def success(self) -> bool:
         return self.task.success(self.model, self.data)

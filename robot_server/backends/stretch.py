@@ -13,16 +13,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
-from sim.robot_env import EVAL_STARTS, MoveResult
+from sim.robot_env import EVAL_STARTS, MoveResult, arrived
 from sim.stretch.model import GRIPPER_RANGE, StretchJointState
 
 from ..interfaces import hardware_module
 
 WRIST_JOINTS = ("wrist_yaw", "wrist_pitch", "wrist_roll")
 GRIPPER_JOINT = "stretch_gripper"
-POSITION_TOL, ANGLE_TOL = 0.005, 0.03  # arrived: metres, radians
+POSITION_TOL, ANGLE_TOL, STILL_TOL = 0.005, 0.03, 1e-3  # arrived: metres, radians; still: per status poll
 
 
 @dataclass(frozen=True)
@@ -100,7 +98,8 @@ class StretchBodyRobot:
         while True:
             time.sleep(self.config.poll_s)
             now = self.joints()
-            if all(_arrived(name, value, now, previous) for name, value in targets.items()):
+            if all(arrived(name, value, getattr(now, name), getattr(previous, name), POSITION_TOL, ANGLE_TOL, STILL_TOL)
+                   for name, value in targets.items()):  # fmt: skip
                 return MoveResult(True, time.monotonic() - t0, now)
             if time.monotonic() - t0 > timeout:
                 return MoveResult(False, time.monotonic() - t0, now)
@@ -133,12 +132,3 @@ class StretchBodyRobot:
     def close(self) -> None:
         self.hold()
         self.robot.stop()
-
-
-def _arrived(name: str, target: float, now: StretchJointState, before: StretchJointState) -> bool:
-    value, previous = getattr(now, name), getattr(before, name)
-    still = abs(value - previous) < 1e-3
-    if name == "gripper":  # a grasped object stops the fingers short of the target
-        return still
-    tol = POSITION_TOL if name in ("base_x", "lift", "arm") else ANGLE_TOL
-    return bool(np.isclose(value, target, atol=tol) and still)
