@@ -4,7 +4,15 @@ The mount pose here is the single source of truth for where the phone's camera s
 robot; ``sim`` places its camera with it and ``robot_server`` builds its URDF from it.
 """
 
-from .iphone import IPHONE_HFOV_DEG, IPHONE_SIZE, iphone_fovy, phone_body_centre
+from .iphone import IPHONE_HFOV_DEG, IPHONE_SIZE, iphone_fovy, phone_body_centre, pinhole_intrinsics
 from .iphone_mount import DOBBE_MOUNT, IPhoneMount
 
-__all__ = ["DOBBE_MOUNT", "IPHONE_HFOV_DEG", "IPHONE_SIZE", "IPhoneMount", "iphone_fovy", "phone_body_centre"]
+__all__ = [
+    "DOBBE_MOUNT",
+    "IPHONE_HFOV_DEG",
+    "IPHONE_SIZE",
+    "IPhoneMount",
+    "iphone_fovy",
+    "phone_body_centre",
+    "pinhole_intrinsics",
+]

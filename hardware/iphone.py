@@ -24,6 +24,13 @@ def iphone_fovy(width: int, height: int, hfov_deg: float = IPHONE_HFOV_DEG) -> f
     return float(np.degrees(2 * np.arctan(half)))
 
 
+def pinhole_intrinsics(width: int, height: int, fovy_deg: float) -> np.ndarray:
+    """K (pixels) of a ``width`` x ``height`` frame with square pixels and vertical field of view ``fovy_deg``,
+    principal point at the centre: what the simulated phone writes into recordings."""
+    f = 0.5 * height / np.tan(0.5 * np.radians(fovy_deg))
+    return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
+
+
 def phone_body_centre() -> tuple[float, float, float]:
     """Centre of the phone's body in its camera frame: ARKit x runs from the lens end along the long
     side, y toward the lens side, and the body sits 1 mm behind the lens (+z)."""

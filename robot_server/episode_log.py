@@ -13,15 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware import iphone_fovy
+from hardware import iphone_fovy, pinhole_intrinsics
 from sim.stretch.model import GRIPPER_RANGE, StretchJointState
 from stick_data.atomic import write_bytes_atomic
 from stick_data.r3d import R3DWriter
-
-
-def _default_intrinsics(width: int, height: int) -> np.ndarray:
-    f = 0.5 * height / np.tan(np.radians(iphone_fovy(width, height)) / 2)
-    return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
 
 
 class EpisodeRecorder:
@@ -45,7 +40,7 @@ class EpisodeRecorder:
         """One observation; ``camera_pose``: 4x4 camera (ARKit axes) in the robot's root frame."""
         if self._writer is None:
             h, w = rgb.shape[:2]
-            k = intrinsics if intrinsics is not None else _default_intrinsics(w, h)
+            k = intrinsics if intrinsics is not None else pinhole_intrinsics(w, h, iphone_fovy(w, h))
             self._writer = R3DWriter(self.r3d_path, w, h, depth.shape[1], depth.shape[0], k, fps=self.fps,
                                      extra_metadata={"source": "robot-server"})  # fmt: skip
             self._t0 = timestamp

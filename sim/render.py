@@ -8,6 +8,8 @@ import cv2
 import mujoco
 import numpy as np
 
+from hardware import pinhole_intrinsics
+
 
 class RenderingUnavailable(RuntimeError):
     """No offscreen OpenGL context could be created."""
@@ -66,9 +68,7 @@ class RGBDCamera:
 def intrinsics(model: mujoco.MjModel, camera: str, width: int, height: int) -> np.ndarray:
     """Pinhole K (pixels) of a MuJoCo camera rendered at ``width`` x ``height`` (square pixels,
     vertical field of view ``fovy``), the K written into recordings."""
-    fovy = np.deg2rad(model.cam_fovy[model.camera(camera).id])
-    f = 0.5 * height / np.tan(0.5 * fovy)
-    return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
+    return pinhole_intrinsics(width, height, float(model.cam_fovy[model.camera(camera).id]))
 
 
 def camera_to_world(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> np.ndarray:
