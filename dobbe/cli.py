@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from .demo import DemoOptions
+from .demo import DemoOptions, parse_size
 
 RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results.md"
 
@@ -88,8 +88,7 @@ def main(argv: list[str] | None = None) -> int:
 def _eval(args: argparse.Namespace) -> int:
     from .evaluation import evaluate, table
 
-    size = tuple(int(v) for v in args.size.split("x"))
-    episodes = evaluate(args.checkpoint, args.task, tuple(args.seeds), args.starts, args.out, rgb_size=size,
+    episodes = evaluate(args.checkpoint, args.task, tuple(args.seeds), args.starts, args.out, rgb_size=parse_size(args.size),
                         backend=args.backend, depth_faults=args.depth_faults)  # fmt: skip
     print(table(episodes))
     successes = sum(e.result.success for e in episodes)

@@ -37,6 +37,16 @@ class DemoOptions:
     train_overrides: tuple[str, ...] = ()
     eval_seeds: tuple[int, ...] = (0,)  # scene seeds the policy is evaluated on (0: the demos' scene)
 
+    @property
+    def rgb_size(self) -> tuple[int, int]:
+        return parse_size(self.size)
+
+
+def parse_size(size: str) -> tuple[int, int]:
+    """``"640x480"`` -> ``(640, 480)``."""
+    width, height = (int(v) for v in size.split("x"))
+    return width, height
+
 
 @dataclass
 class Stages:
@@ -130,9 +140,8 @@ def run(out: Path, opts: DemoOptions) -> dict:
     extra, encoder = encoder_overrides(opts)
     overrides = [*extra, *([f"train.epochs={opts.epochs}"] if opts.epochs else []), *opts.train_overrides]
     trained = train_policy(dataset, out / "policy", overrides, stages)
-    size = tuple(int(v) for v in opts.size.split("x"))
     episodes = stages.run("evaluate (robot-server, simulated Stretch)", lambda: evaluate(
-        out / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts, out / "robot", rgb_size=size))  # fmt: skip
+        out / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts, out / "robot", rgb_size=opts.rgb_size))  # fmt: skip
     print("\n" + table(episodes))
     successes = sum(e.result.success for e in episodes)
     summary = {"task": opts.task, "demos": opts.demos, "successes": successes, "starts": len(episodes),

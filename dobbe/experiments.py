@@ -27,9 +27,8 @@ def _variant(out: Path, dataset: Path, opts: DemoOptions, name: str, overrides: 
              depth_faults: str | None = None) -> dict:  # fmt: skip
     trained = train_policy(dataset, out / name / "policy", overrides, stages)
     demos = len({p.parent for p in dataset.rglob("labels.json") if not p.parent.parent.name.endswith("_val")})
-    size = tuple(int(v) for v in opts.size.split("x"))
     episodes = evaluate(out / name / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts,
-                        out / name / "robot", rgb_size=size, depth_faults=depth_faults)  # fmt: skip
+                        out / name / "robot", rgb_size=opts.rgb_size, depth_faults=depth_faults)  # fmt: skip
     return {"variant": name, "demos": demos, "successes": sum(e.result.success for e in episodes), "starts": len(episodes),
             "train_seconds": round(trained.get("seconds", 0.0), 1),
             "end_reasons": [e.result.end_reason for e in episodes]}  # fmt: skip
@@ -66,10 +65,9 @@ def ablate(name: str, base: Path, opts: DemoOptions) -> list[dict]:
         rows.append(_variant(out, dataset, opts, "random init", [*epochs, arch], stages))
     elif name == "depth_noise":
         trained = train_policy(dataset, out / "clean" / "policy", epochs, stages)
-        size = tuple(int(v) for v in opts.size.split("x"))
         for faults in (None, "lidar", "reflective"):
             episodes = evaluate(out / "clean" / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts,
-                                out / f"test_{faults or 'clean'}", rgb_size=size, depth_faults=faults)  # fmt: skip
+                                out / f"test_{faults or 'clean'}", rgb_size=opts.rgb_size, depth_faults=faults)  # fmt: skip
             rows.append({"variant": f"test depth: {faults or 'clean'}", "starts": len(episodes), "demos": opts.demos,
                          "successes": sum(e.result.success for e in episodes),
                          "train_seconds": round(trained.get("seconds", 0.0), 1),

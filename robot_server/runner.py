@@ -129,7 +129,7 @@ def run_one(session: Session, start: int, number: int, ask: Callable[[str], str]
 
 def summarize(task: str, robot: str, results: list[EpisodeResult], log_dir: Path | None) -> dict:
     successes = sum(r.success for r in results)
-    compute = [s for r in results for s in [r.summary()["median_compute_ms"]] if s is not None]
+    compute = [m for m in (r.summary()["median_compute_ms"] for r in results) if m is not None]
     return {
         "task": task, "robot": robot, "episodes": len(results), "successes": successes,
         "success_rate": successes / len(results) if results else 0.0,
