@@ -8,8 +8,8 @@ same pose in W with the same axes and ``GRIPPER_RANGE``. So the camera sees them
 camera sees its own (the real Stick's tips are made to match the robot's, which is why demos transfer);
 ``tests/test_sim_stick.py`` compares finger pixels of both cameras. An opening o in [0, 1] is the finger
 angle ``o * GRIPPER_RANGE[1]``, and ``set_gripper`` commands angles over ``GRIPPER_CTRL_RANGE`` as the
-robot's gripper servo is commanded. Collision: the robot's fitted finger boxes, with ellipsoid pads (see
-``PAD_COLLISION``) and a stronger squeeze than the robot's. A mocap body pulls the gripper through a stiff
+robot's gripper servo is commanded. Collision: the robot's, pads included (``sim.stretch.model.PAD_COLLISION``,
+stiff contacts), and the same squeeze as the robot's servo, so a grasp looks the same to both cameras. A mocap body pulls the gripper through a stiff
 weld, so contacts push back physically.
 """
 
@@ -29,23 +29,23 @@ from stick_data.r3d import R3DWriter
 from .render import RGBDCamera, camera_to_world, intrinsics
 from .scene import MJCFParts, vec
 from .stretch import stretch_spec
-from .stretch.model import GRIPPER_CTRL_RANGE, GRIPPER_RANGE
+from .stretch.model import GRIPPER_CTRL_RANGE, GRIPPER_RANGE, SERVOS
 from .tasks import Segment, Task
 
 FPS = 30.0
 SUBSTEPS = 20  # physics steps per 30 fps frame (TIMESTEP = 1/600 s)
 SIDES = ("left", "right")
-# A hand squeezes the trigger harder than the robot's 2 N m gripper servo: at the pads (0.2 m from the
-# hinges) a closed command (GRIPPER_CTRL_RANGE[0], 0.1 rad past closure) presses with ~37 N.
-FINGER_KP = 75.0  # N m/rad
-FINGER_LIMIT_SOLREF = (0.005, 1.0)  # stiff closure limit: 6 N m into it overlaps the pads by < 1 mm
+# The trigger is squeezed as hard as the robot's gripper servo squeezes: harder, the pads would sink deeper
+# and close further around an object than the robot's fingers ever do, and a policy would meet grasps on the
+# robot that it never saw in the demos (with the original 37 N the Stick closed to 0.027 rad on the 4 cm
+# block, the robot to 0.11, and the pick_place policy stalled after every grasp). Each Stick finger has its
+# own actuator while the robot's servo drives one finger and a coupling the other, so the per-finger limit
+# is set by measurement: both close to ~0.084 rad on the pick_place block (tests/test_sim_stick.py).
+FINGER_KP = SERVOS["gripper"].kp  # N m/rad, stiff up to the force limit
+FINGER_FORCE = 8.0  # N m per finger (the robot's servo: 6 N m for the pair)
 # A small palm between the finger hinges (where the SG3 body is on the robot), out of the camera's view, so
 # it hides no more of the fingers than the robot's gripper body does; centre and half sizes in W, metres.
 PALM_POS, PALM_HALF = (0.0, 0.0, 0.04), (0.02, 0.015, 0.02)
-# The SG3 pads are rubber discs ~4 cm across. The robot's collision box fitted to each pad (same frame and half
-# sizes) has corners 6 mm outside the rubber that catch edges (a rocker switch's top edge, on the way back), so
-# the Stick's pads collide as the ellipsoid fitted to the same mesh (inscribed in that box).
-PAD_COLLISION = mujoco.mjtGeom.mjGEOM_ELLIPSOID
 _SG3 = "sg3/"  # name prefix of what is attached from the robot spec
 
 
@@ -86,9 +86,9 @@ def attach_sg3_fingers(spec: mujoco.MjSpec, body: mujoco.MjsBody) -> None:
     """Mount the Stretch's SG3 finger bodies on ``body`` (a W frame) at their pose on ``link_wrist_roll``.
 
     They are taken from ``sim.stretch.stretch_spec()``, so the meshes, hinge axes, ``GRIPPER_RANGE`` limits
-    and finger collision boxes are the robot's (the pads become ``PAD_COLLISION``). Bodies and joints are
-    renamed ``finger_{side}``; each finger gets its own position actuator over ``GRIPPER_CTRL_RANGE`` (a hand
-    squeezes harder than the robot's 2 N m servo, and the fingers close independently around an object).
+    and finger collision geoms are the robot's. Bodies and joints are renamed ``finger_{side}``; each finger
+    gets its own position actuator over ``GRIPPER_CTRL_RANGE`` with the robot servo's force limit (the fingers
+    close independently around an object).
     """
     robot = stretch_spec()
     for element in [*robot.actuators, *robot.equalities, *robot.tendons]:  # only the bodies are wanted
@@ -100,14 +100,11 @@ def attach_sg3_fingers(spec: mujoco.MjSpec, body: mujoco.MjsBody) -> None:
         spec.body(f"{_SG3}link_gripper_finger_{side}").name = f"finger_{side}"
         joint = spec.joint(f"{_SG3}joint_gripper_finger_{side}")
         joint.name = f"finger_{side}"
-        joint.solref_limit = FINGER_LIMIT_SOLREF  # a squeeze in free space stops where the pads touch
-        for geom in spec.body(f"finger_{side}").geoms:
-            if geom.contype and "fingertip" in geom.meshname:
-                geom.type = PAD_COLLISION
         spec.add_exclude(bodyname1=body.name, bodyname2=f"finger_{side}")
         act = spec.add_actuator(name=f"finger_{side}", target=f"finger_{side}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=FINGER_KP, dampratio=1.0)
         act.ctrlrange, act.ctrllimited = GRIPPER_CTRL_RANGE, True
+        act.forcerange, act.forcelimited = (-FINGER_FORCE, FINGER_FORCE), True
     used = {geom.meshname for geom in spec.geoms}
     for mesh in list(spec.meshes):  # attaching copies every robot mesh; compile only the fingers'
         if mesh.name.startswith(_SG3) and mesh.name not in used:

@@ -194,3 +194,37 @@ def test_stick_fingers_look_like_the_robots_from_the_camera():
         ious.append((robot & sim_stick).sum() / (robot | sim_stick).sum())
     print("finger mask IoU (open, half, closed):", np.round(ious, 3))
     assert min(ious) >= 0.9, ious
+
+
+def test_a_grasp_closes_the_sticks_fingers_as_far_as_the_robots():
+    """The same block, the same camera pose, the fingers commanded closed: the Stick and the robot stop at
+    the same finger angle (within 0.01 rad, ~4 mm at the pads), so a grasp in the demos looks like a grasp
+    on the robot. Each squeezes hard enough to pull a drawer, and the pads barely sink into the block."""
+    from robot_server.kinematics import StretchKinematics
+    from sim.robot_env import StretchEnv
+    from sim.stick import gripper_command
+
+    task = tasks.make("pick_place", seed=0)
+    start = task.stick_starts()[12]
+    plan = task.expert(start, np.random.default_rng(0))
+    stick = StickSim(task, start, render=False)
+    frames = stick.frames(plan[:3], start)  # approach, reach the block, close the fingers
+    for _ in frames:
+        pass
+    stick_q = [stick.data.joint(f"finger_{s}").qpos[0] for s in ("left", "right")]
+    camera = stick.camera_pose()
+
+    with StretchEnv(task, render=False) as env:
+        kin, goal, joints = StretchKinematics(), pose.invert_transform(env.base_pose) @ camera, env.wrist
+        for _ in range(10):  # the IK's trust region is a few cm per call
+            solution = kin.ik(goal, joints)
+            joints = solution.state
+            if solution.converged:
+                break
+        assert solution.converged
+        env.reset(joints=joints)
+        env.command({"gripper": gripper_command(0.0)})
+        robot_q = env.joints().gripper
+    print("finger angle on the block: stick", np.round(stick_q, 4), "robot", round(robot_q, 4))
+    assert 0.06 < robot_q < 0.11  # touching the 4 cm block (~0.11 rad) and squeezing it by a few mm at most
+    assert stick_q == pytest.approx([robot_q] * 2, abs=0.01)

@@ -75,6 +75,15 @@ REMOVED_LINKS = ("gripper_camera_link", "link_aruco_d405")
 CONVEX_MESH_LINKS = ("link_gripper_s3_body",)  # its 46-vertex hull is kept; other collision meshes become boxes
 BASE_CLEARANCE = 0.015  # lift the base's collision box off the floor: the base slides, so floor contact would brake it
 FINGERTIP_FRICTION = (1.5, 0.02, 0.0001)  # sliding, torsional, rolling; a grasped handle must not slip
+# The SG3 pads are rubber discs ~4 cm across. The box the compiler fits to each pad mesh has corners 6 mm
+# outside the rubber that catch edges (a rocker switch's top edge), so a pad collides as the ellipsoid
+# fitted to the same mesh (inscribed in that box), on the robot and on the Stick alike.
+PAD_COLLISION = mujoco.mjtGeom.mjGEOM_ELLIPSOID
+# Stiff pad contacts: at the default softness a squeeze sinks the pads ~1 cm into what they hold, which
+# the camera sees (the Stick's and the robot's grasps must look alike whatever squeezes them).
+PAD_SOLREF = (0.004, 1.0)  # time constant >= 2 physics steps (TIMESTEP 1/600 s)
+PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+FINGER_LIMIT_SOLREF = (0.005, 1.0)  # stiff closure limit: a squeeze in free space stops where the pads touch
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # collides with default scene geoms (contype 1), never with itself
 # MuJoCo renders groups 0-2 by default, so collision boxes stay hidden. Everything up to the wrist yaw (base,
 # mast, head, lift, arm: ~85 % of the robot's triangles, behind the iPhone unless the wrist turns back) gets
@@ -104,7 +113,8 @@ SERVOS: dict[str, Servo] = {
     "wrist_yaw": Servo(kp=60.0, speed=1.5, force=8.0, armature=0.02, damping=0.1),
     "wrist_pitch": Servo(kp=60.0, speed=1.5, force=8.0, armature=0.02, damping=0.1),
     "wrist_roll": Servo(kp=30.0, speed=1.5, force=5.0, armature=0.01, damping=0.05),
-    "gripper": Servo(kp=10.0, speed=1.0, force=2.0, armature=0.005, damping=0.02),
+    # ~30 N at the pads: enough to pull a drawer by its handle without the bar slipping out of the pads.
+    "gripper": Servo(kp=75.0, speed=1.0, force=6.0, armature=0.005, damping=0.02),
 }
 
 
@@ -167,8 +177,8 @@ def _edit_geoms(spec: mujoco.MjSpec) -> None:
         if link == "base_link":
             geom.pos = geom.pos + np.array([0.0, 0.0, BASE_CLEARANCE])
         if link.startswith("link_gripper_fingertip"):
-            geom.friction = FINGERTIP_FRICTION
-            geom.condim = 4
+            geom.type, geom.friction, geom.condim = PAD_COLLISION, FINGERTIP_FRICTION, 4
+            geom.solref, geom.solimp = PAD_SOLREF, PAD_SOLIMP
         geom.contype, geom.conaffinity, geom.group = ROBOT_CONTYPE, ROBOT_CONAFFINITY, COLLISION_GROUP
 
 
@@ -215,6 +225,8 @@ def _add_actuators(spec: mujoco.MjSpec) -> None:
         act.ctrlrange, act.ctrllimited = ctrlrange, True
         act.forcerange, act.forcelimited = (-servo.force, servo.force), True
         for joint in joints:
+            if name == "gripper":
+                spec.joint(joint).solref_limit = FINGER_LIMIT_SOLREF
             spec.joint(joint).armature = servo.armature
             spec.joint(joint).damping = [servo.damping, 0.0, 0.0]  # linear term; the rest is polynomial
 

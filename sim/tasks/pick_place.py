@@ -11,6 +11,7 @@ from .base import Segment, Task, facing_pose, jitter, offset
 
 BLOCK_HALF = np.array([0.02, 0.02, 0.04])  # a 4 x 4 x 8 cm block
 BIN_INNER, BIN_WALL, BIN_HEIGHT = 0.065, 0.005, 0.06
+PLACE_DESCENT = 0.06  # from the carrying height (block bottom 11 cm over the table) before letting go
 
 
 class PickPlace(Task):
@@ -57,12 +58,15 @@ class PickPlace(Task):
         return facing_pose(self.to_world(centre), self.inward(), roll=np.pi / 2)
 
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
+        """Grasp, lift over the bin's wall, carry, lower the block into the bin and let go: lowered until the
+        fingers nearly touch the wall's top, so the block drops ~2 cm and the release happens at a view
+        (bin walls close around the block) unlike any on the way there."""
         g = jitter(self.grasp_pose(), rng, 0.003)
         z = g[:3, 2]
         up = np.array([0.0, 0.0, 1.0])
         lift = BIN_HEIGHT + 0.05
         over_bin = offset(g, self.fixture_rotation() @ (self.bin_local - self.block_local) + lift * up)
-        drop = offset(over_bin, -0.02 * up)
+        place = offset(over_bin, -PLACE_DESCENT * up)
         speed = rng.uniform(0.9, 1.1)
         return [
             Segment(jitter(offset(g, -0.10 * z), rng), 1.0, 1.2 * speed),
@@ -70,9 +74,9 @@ class PickPlace(Task):
             Segment(g, 0.0, 0.4),
             Segment(offset(g, lift * up), 0.0, 0.7 * speed),
             Segment(jitter(over_bin, rng, 0.002), 0.0, 0.9 * speed),
-            Segment(drop, 0.0, 0.3),
-            Segment(drop, 1.0, 0.3),
-            Segment(offset(drop, -0.10 * z + 0.05 * up), 1.0, 0.6),
+            Segment(place, 0.0, 0.6 * speed),
+            Segment(place, 1.0, 0.4),
+            Segment(offset(place, -0.10 * z + 0.08 * up), 1.0, 0.7),
         ]
 
     def block_in_bin(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
