@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -68,15 +69,46 @@ def _check(code: int, what: str) -> None:
         raise RuntimeError(f"{what} failed (exit {code})")
 
 
+def simulator_fingerprint() -> str:
+    """Hash of what a simulated demo depends on: the sim and hardware sources and MuJoCo's version."""
+    import mujoco
+
+    import hardware
+    import sim
+
+    h = hashlib.sha1(mujoco.__version__.encode())
+    for package in (sim, hardware):
+        root = Path(package.__file__).parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+RECIPE = "recipe.json"  # beside the recordings: what they were recorded with
+
+
 def record_demos(out: Path, opts: DemoOptions, stages: Stages) -> list[Path]:
+    """The recordings under ``out/recordings``, reused only when they were recorded with the same task, seed,
+    size and shadows by the same simulator (else recorded afresh: an old physics must not train a policy)."""
     from sim.cli import main as sim_stick  # first: chooses MuJoCo's GL backend
 
     n = opts.demos + opts.val_demos
     rec = out / "recordings"
+    recipe = {"task": opts.task, "seed": opts.seed, "size": opts.size, "shadows": opts.shadows,
+              "simulator": simulator_fingerprint()}  # fmt: skip
+    recipe_file = rec / f"{opts.task}_{RECIPE}"
     existing = sorted(rec.glob(f"{opts.task}_*.r3d"))
+    if existing and (not recipe_file.is_file() or json.loads(recipe_file.read_text()) != recipe):
+        print(f"== {rec}: recorded with other settings or another simulator version; recording again",
+              file=sys.stderr, flush=True)  # fmt: skip
+        for f in existing:
+            f.unlink()
+        existing = []
     if len(existing) < n:
         cmd = ["record", "--task", opts.task, "--n", str(n), "--seed", str(opts.seed), "--out", str(rec),
                "--size", opts.size] + ([] if opts.shadows else ["--no-shadows"])  # fmt: skip
+        rec.mkdir(parents=True, exist_ok=True)
+        recipe_file.write_text(json.dumps(recipe, indent=1))  # first: an interrupted recording resumes
         stages.run("record", lambda: _check(sim_stick(cmd), "sim-stick record"))
     return sorted(rec.glob(f"{opts.task}_*.r3d"))[:n]
 
@@ -88,7 +120,7 @@ def build_dataset(out: Path, files: list[Path], opts: DemoOptions, stages: Stage
     demos = opts.demos if demos is None else demos
     train, val = files[:demos], files[opts.demos : opts.demos + opts.val_demos]
     model = out / "gripper_labeler.pt"
-    if not model.exists():
+    if not model.exists() or model.stat().st_mtime < max(f.stat().st_mtime for f in files):
         stages.run("gripper labeler", lambda: _check(
             stick_data(["gripper", "train", "--data", *map(str, files[: opts.demos]), "--out", str(model)]),
             "stick-data gripper train"))  # fmt: skip

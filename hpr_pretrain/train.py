@@ -22,10 +22,10 @@ import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
-from tqdm import tqdm
 
 from policy.preprocess import PreprocessConfig, preprocess_rgb
 from policy.train import _rng_state, _set_rng_state
+from stick_data.progress import progress_bar
 
 from . import checkpoint, data, dist
 from .augment import TwoViewAugment
@@ -199,7 +199,7 @@ class Pretrainer:
             self.sampler.set_epoch(epoch, skip)
             t0 = time.perf_counter()
             pending: list[torch.Tensor] = []
-            bar = tqdm(self.loader, total=len(self.loader), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch",
+            bar = progress_bar(self.loader, total=len(self.loader), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch",
                        file=sys.stderr, leave=False, disable=None if self.main else True)  # fmt: skip
             for frames, _ in bar:
                 pending.append(self.train_step(frames))

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
-from tqdm import tqdm
+
+from stick_data.progress import progress_bar
 
 from . import checkpoint
 from .data import ActionStats, DataConfig, StickDataset, load_splits
@@ -169,7 +170,7 @@ def run(cfg: dict) -> dict:
     for epoch in range(start_epoch, epochs):
         model.train()
         losses = []
-        bar = tqdm(
+        bar = progress_bar(
             _batches(train_loader, device),
             total=len(train_loader),
             desc=f"epoch {epoch + 1}/{epochs}",
@@ -213,7 +214,7 @@ def _fit_vinn(cfg, model, train_ds, stats, pre, axis, device, loader_kw, out, t_
     model.eval()
     embeddings, actions = [], []
     with torch.no_grad():
-        for batch in tqdm(_batches(DataLoader(train_ds, shuffle=False, **loader_kw), device), desc="vinn bank",
+        for batch in progress_bar(_batches(DataLoader(train_ds, shuffle=False, **loader_kw), device), desc="vinn bank",
                           unit="batch", file=sys.stderr, leave=False):  # fmt: skip
             image, _ = _inputs(batch, pre, None)
             embeddings.append(model.encoder(image))

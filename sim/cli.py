@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+
+from stick_data.progress import progress_bar
 
 from . import tasks
 
@@ -68,7 +69,7 @@ def record_one(job: RecordJob) -> RecordResult:
 
 def record(jobs: list[RecordJob], workers: int = 0, progress: bool = True) -> list[RecordResult]:
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    bar = tqdm(total=len(jobs), desc="record", unit="demo", disable=not progress, file=sys.stderr)
+    bar = progress_bar(total=len(jobs), desc="record", unit="demo", disable=not progress, file=sys.stderr)
     results = []
     try:
         if workers == 1:

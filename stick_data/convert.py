@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from . import __version__, image, pose
 from . import trajectory as layout
+from .progress import progress_bar
 from .r3d import FrameError, R3DError, R3DReader
 from .video import H264Writer, VideoSettings
 
@@ -183,7 +184,7 @@ def output_folder(src: Path, options: ConvertOptions) -> Path:
 
 def _source_id(src: Path) -> dict:
     st = src.stat()
-    return {"source": str(src.resolve()), "source_size": st.st_size}
+    return {"source": str(src.resolve()), "source_size": st.st_size, "source_mtime_ns": st.st_mtime_ns}
 
 
 def _is_up_to_date(final: Path, src: Path) -> bool:
@@ -191,7 +192,8 @@ def _is_up_to_date(final: Path, src: Path) -> bool:
         return False
     info = layout.Trajectory(final).conversion_info()
     # Folders written by other tools carry no source record: trust their completed marker.
-    return info.get("source_size", src.stat().st_size) == src.stat().st_size
+    now = _source_id(src)
+    return all(info.get(key, now[key]) == now[key] for key in ("source_size", "source_mtime_ns"))
 
 
 def _remove_stale_temporaries(final: Path) -> None:
@@ -391,7 +393,7 @@ def convert_batch(paths: Sequence[Path], options: ConvertOptions, workers: int =
         j: ConversionResult(str(paths[j]), "failed", message=msg) for j, msg in duplicate.items()
     }
     todo = [(j, p) for j, p in enumerate(paths) if j not in results]
-    bar = tqdm(total=len(todo), unit="rec", desc="convert", disable=not progress, file=sys.stderr)
+    bar = progress_bar(total=len(todo), unit="rec", desc="convert", disable=not progress, file=sys.stderr)
     try:
         if workers == 1:
             for j, p in todo:

@@ -17,10 +17,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from . import pose
 from . import trajectory as layout
+from .progress import progress_bar
 from .r3d import FrameError, R3DError, R3DMetadata, R3DReader
 from .video import VideoInfo, iter_video, probe_video
 
@@ -390,7 +390,7 @@ class DatasetCheck:
 def check_dataset(root: str | Path, quick: bool = False, progress: bool = True) -> DatasetCheck:
     """Check every trajectory under ``root``, finished or not (unfinished ones are bad)."""
     found = layout.find_trajectories(root, include_incomplete=True)
-    bar = tqdm(found, unit="traj", desc="check", disable=not progress, file=sys.stderr)
+    bar = progress_bar(found, unit="traj", desc="check", disable=not progress, file=sys.stderr)
     return DatasetCheck(str(root), [check_trajectory(t, quick) for t in bar])
 
 

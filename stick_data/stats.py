@@ -16,11 +16,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from . import pose
 from . import trajectory as layout
 from .inspection import trajectory_fps
+from .progress import progress_bar
 
 AXES = ("x", "y", "z", "rx", "ry", "rz", "gripper")
 # Normalisation statistics of the original Dobb-E for the six pose axes (formats.md section 3);
@@ -111,7 +111,7 @@ def compute_stats(root: str | Path, k: int = 8, progress: bool = False) -> Datas
     paths: list[np.ndarray] = []
     actions: list[np.ndarray] = [np.zeros((0, len(AXES)))]
     found = layout.find_trajectories(root)
-    for t in tqdm(found, unit="traj", desc="stats", disable=not progress, file=sys.stderr):
+    for t in progress_bar(found, unit="traj", desc="stats", disable=not progress, file=sys.stderr):
         try:
             key = t.key(root)
             rel, gripper = t.labels()

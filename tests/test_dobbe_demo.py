@@ -44,3 +44,32 @@ def test_results_sections_are_replaced_not_duplicated(tmp_path):
     text = path.read_text()
     assert text.count("## Ablation: depth") == 1 and "| rgb-d |  | 7/10 | 150 |" in text and "9/10" not in text
     assert "## Task suite" in text and "cores" in text
+
+
+def test_recordings_are_reused_only_with_the_same_recipe(tmp_path, monkeypatch):
+    """A second run with the same settings records nothing; another seed (or a changed simulator) records
+    afresh instead of training on demos of another scene or physics."""
+    import sim.cli
+    from dobbe import demo
+
+    calls = []
+
+    def fake_record(argv):  # writes the files sim-stick record would write, and nothing else
+        calls.append(argv)
+        out, n = argv[argv.index("--out") + 1], int(argv[argv.index("--n") + 1])
+        for i in range(n):
+            (tmp_path / "recordings").mkdir(exist_ok=True)
+            (tmp_path / "recordings" / f"drawer_open_{i:03d}.r3d").write_bytes(b"r3d")
+        assert out == str(tmp_path / "recordings")
+        return 0
+
+    monkeypatch.setattr(sim.cli, "main", fake_record)
+    opts = demo.DemoOptions(demos=2, val_demos=1)
+    first = demo.record_demos(tmp_path, opts, demo.Stages())
+    assert len(first) == 3 and len(calls) == 1
+    assert demo.record_demos(tmp_path, opts, demo.Stages()) == first and len(calls) == 1
+    demo.record_demos(tmp_path, demo.DemoOptions(demos=2, val_demos=1, seed=1), demo.Stages())
+    assert len(calls) == 2 and calls[1][calls[1].index("--seed") + 1] == "1"
+    monkeypatch.setattr(demo, "simulator_fingerprint", lambda: "another physics")
+    demo.record_demos(tmp_path, demo.DemoOptions(demos=2, val_demos=1, seed=1), demo.Stages())
+    assert len(calls) == 3

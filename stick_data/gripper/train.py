@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from tqdm import tqdm
 
 from .. import image
+from ..progress import progress_bar
 from ..r3d import FrameError, R3DError, R3DReader
 from ..trajectory import LABELS, Trajectory, find_trajectories
 from ..video import read_video
@@ -362,7 +362,7 @@ def _fit(model: GripperNet, frames: torch.Tensor, targets: torch.Tensor, config:
     steps = config.epochs * math.ceil(len(targets) / config.batch_size)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, config.lr, total_steps=steps)
     model.train()
-    with tqdm(total=steps, desc="gripper train", unit="batch", disable=not progress) as bar:
+    with progress_bar(total=steps, desc="gripper train", unit="batch", disable=not progress) as bar:
         for epoch in range(config.epochs):
             order = torch.randperm(len(targets), generator=generator)
             for start in range(0, len(order), config.batch_size):
