@@ -11,7 +11,8 @@ from .base import Segment, Task, facing_pose, jitter, offset
 
 BLOCK_HALF = np.array([0.02, 0.02, 0.04])  # a 4 x 4 x 8 cm block
 BIN_INNER, BIN_WALL, BIN_HEIGHT = 0.065, 0.005, 0.06
-PLACE_DESCENT = 0.06  # from the carrying height (block bottom 11 cm over the table) before letting go
+PLACE_DESCENT = 0.06  # from the carrying height (block bottom 11 cm over the table) to letting go
+RELEASE_DESCENT = 0.015  # the last part of it, with the fingers opening
 
 
 class PickPlace(Task):
@@ -58,9 +59,11 @@ class PickPlace(Task):
         return facing_pose(self.to_world(centre), self.inward(), roll=np.pi / 2)
 
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
-        """Grasp, lift over the bin's wall, carry, lower the block into the bin and let go: lowered until the
-        fingers nearly touch the wall's top, so the block drops ~2 cm and the release happens at a view
-        (bin walls close around the block) unlike any on the way there."""
+        """Grasp, lift over the bin's wall, carry, lower the block into the bin and let go. The fingers open
+        during the last ``RELEASE_DESCENT`` of the way down, not standing still at the bottom: standing
+        still, frames that look alike would be labelled both closed and open, and a policy hovers there
+        with the opening halfway. Lowered until the fingers nearly touch the wall's top, the block drops
+        ~2 cm."""
         g = jitter(self.grasp_pose(), rng, 0.003)
         z = g[:3, 2]
         up = np.array([0.0, 0.0, 1.0])
@@ -74,7 +77,7 @@ class PickPlace(Task):
             Segment(g, 0.0, 0.4),
             Segment(offset(g, lift * up), 0.0, 0.7 * speed),
             Segment(jitter(over_bin, rng, 0.002), 0.0, 0.9 * speed),
-            Segment(place, 0.0, 0.6 * speed),
+            Segment(offset(place, RELEASE_DESCENT * up), 0.0, 0.5 * speed),
             Segment(place, 1.0, 0.4),
             Segment(offset(place, -0.10 * z + 0.08 * up), 1.0, 0.7),
         ]

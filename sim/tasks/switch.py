@@ -12,6 +12,11 @@ OFF, ON = 0.25, -0.25  # rocker angles (radians); positive: the top half sticks 
 ON_SUCCESS = -0.15
 HINGE_Y = -0.022  # rocker hinge in front of the wall panel's face (y = 0)
 PAD_HALF = 0.02  # half thickness of the fingertip pads along the pointing direction (the SG3 pads are 4 cm discs)
+# How far the pads aim past the rocker's "on" face. A policy's press falls a few mm short of its demos' (at
+# 6 mm, 2 of 10 robot episodes stopped 1-3 mm short of flipping it), so a person presses firmly through.
+PRESS_PAST = 0.012
+# The rocker's stops are stiff (solreflimit): at the default softness a firm press pushed it ~0.15 rad
+# through its "on" stop, and released it sprang back to -0.09 rad, between off and on.
 
 
 class SwitchPress(Task):
@@ -36,7 +41,7 @@ class SwitchPress(Task):
       <geom type="box" pos="0 0.05 0.65" size="0.25 0.05 0.65" material="panel_mat"/>
       <geom name="switch_plate" type="box" pos="0 -0.003 {h}" size="0.045 0.003 0.065" material="plate_mat"/>
       <body name="rocker" pos="0 {HINGE_Y} {h}">
-        <joint name="rocker_hinge" type="hinge" axis="1 0 0" range="{ON} {OFF}" frictionloss="0.08" damping="0.05" armature="0.001" margin="0.01"/>
+        <joint name="rocker_hinge" type="hinge" axis="1 0 0" range="{ON} {OFF}" solreflimit="0.004 1" frictionloss="0.08" damping="0.05" armature="0.001" margin="0.01"/>
         <geom name="rocker" type="box" size="0.022 0.006 0.032" material="rocker_mat" friction="1.0"/>
       </body>
     </body>""")
@@ -45,9 +50,9 @@ class SwitchPress(Task):
         data.qpos[model.joint("rocker_hinge").qposadr[0]] = OFF
 
     def grasp_pose(self) -> np.ndarray:
-        """Closed fingertips touching the rocker's upper half where it ends up when on."""
+        """Closed fingertips on the rocker's upper half, ``PRESS_PAST`` beyond where its face ends up when on."""
         front_on = HINGE_Y - 0.006 * np.cos(ON) - 0.02 * np.sin(ON)
-        target = np.array([0.0, front_on - PAD_HALF + 0.006, self.height + 0.02])
+        target = np.array([0.0, front_on - PAD_HALF + PRESS_PAST, self.height + 0.02])
         return facing_pose(self.to_world(target), self.inward())
 
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
