@@ -69,17 +69,26 @@ def _check(code: int, what: str) -> None:
         raise RuntimeError(f"{what} failed (exit {code})")
 
 
-def simulator_fingerprint() -> str:
-    """Hash of what a simulated demo depends on: the sim and hardware sources and MuJoCo's version."""
+def simulator_fingerprint(task: str) -> str:
+    """Hash of what a simulated demo of ``task`` depends on: the sim and hardware sources (of the other
+    task families only their names, not their modules) and MuJoCo's version."""
+    import inspect
+
     import mujoco
 
     import hardware
     import sim
+    from sim import tasks
 
+    own = Path(inspect.getsourcefile(type(tasks.make(task)))).resolve()
+    task_folder = own.parent
     h = hashlib.sha1(mujoco.__version__.encode())
     for package in (sim, hardware):
         root = Path(package.__file__).parent
         for f in sorted(root.rglob("*.py")):
+            other_task = f.parent.resolve() == task_folder and f.name not in ("__init__.py", "base.py")
+            if other_task and f.resolve() != own:
+                continue
             h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -95,7 +104,7 @@ def record_demos(out: Path, opts: DemoOptions, stages: Stages) -> list[Path]:
     n = opts.demos + opts.val_demos
     rec = out / "recordings"
     recipe = {"task": opts.task, "seed": opts.seed, "size": opts.size, "shadows": opts.shadows,
-              "simulator": simulator_fingerprint()}  # fmt: skip
+              "simulator": simulator_fingerprint(opts.task)}  # fmt: skip
     recipe_file = rec / f"{opts.task}_{RECIPE}"
     existing = sorted(rec.glob(f"{opts.task}_*.r3d"))
     if existing and (not recipe_file.is_file() or json.loads(recipe_file.read_text()) != recipe):

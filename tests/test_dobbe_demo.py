@@ -70,6 +70,13 @@ def test_recordings_are_reused_only_with_the_same_recipe(tmp_path, monkeypatch):
     assert demo.record_demos(tmp_path, opts, demo.Stages()) == first and len(calls) == 1
     demo.record_demos(tmp_path, demo.DemoOptions(demos=2, val_demos=1, seed=1), demo.Stages())
     assert len(calls) == 2 and calls[1][calls[1].index("--seed") + 1] == "1"
-    monkeypatch.setattr(demo, "simulator_fingerprint", lambda: "another physics")
+    monkeypatch.setattr(demo, "simulator_fingerprint", lambda task: "another physics")
     demo.record_demos(tmp_path, demo.DemoOptions(demos=2, val_demos=1, seed=1), demo.Stages())
     assert len(calls) == 3
+
+
+def test_the_simulator_fingerprint_follows_the_tasks_own_module_only():
+    from dobbe.demo import simulator_fingerprint
+
+    assert simulator_fingerprint("drawer_open") == simulator_fingerprint("drawer_close")  # one module
+    assert simulator_fingerprint("drawer_open") != simulator_fingerprint("pick_place")
