@@ -22,7 +22,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from policy.preprocess import PreprocessConfig, _normalize, _to_unit_float, preprocess_depth, preprocess_rgb
+from policy.preprocess import PreprocessConfig, normalize_channels, preprocess_depth, preprocess_rgb, to_unit_float
 from policy.runtime import ONNX_OPSET, build_model
 
 THREADS = 2
@@ -58,7 +58,7 @@ class Fused(torch.nn.Module):
         self.model, self.pre = model, pre
 
     def forward(self, frames: torch.Tensor, depth16: torch.Tensor) -> torch.Tensor:
-        return self.model(_normalize(_to_unit_float(frames), self.pre), depth16)
+        return self.model(normalize_channels(to_unit_float(frames), self.pre), depth16)
 
 
 def _onnx_session(module: torch.nn.Module, args: tuple, names: list[str]):

@@ -16,7 +16,7 @@ import kornia.augmentation as K
 import torch
 from torch import nn
 
-from policy.preprocess import IMAGENET_MEAN, IMAGENET_STD, PreprocessConfig, _blur_kernel, _normalize
+from policy.preprocess import IMAGENET_MEAN, IMAGENET_STD, PreprocessConfig, blur_kernel, normalize_channels
 
 from .config import AugmentConfig
 
@@ -29,7 +29,7 @@ def _view(cfg: AugmentConfig, size: int, blur_p: float, solarize_p: float) -> nn
         K.RandomGrayscale(p=cfg.grayscale_p),
     ]
     if blur_p > 0:
-        ops.append(K.RandomGaussianBlur(_blur_kernel(size), sigma, p=blur_p))
+        ops.append(K.RandomGaussianBlur(blur_kernel(size), sigma, p=blur_p))
     if solarize_p > 0:
         ops.append(K.RandomSolarize(thresholds=0.0, additions=0.0, p=solarize_p))  # PIL's: x >= 0.5 -> 1 - x
     return nn.Sequential(*ops)
@@ -56,4 +56,4 @@ class TwoViewAugment(nn.Module):
         with torch.random.fork_rng(devices=devices):
             torch.manual_seed(seed)
             v1, v2 = self.view1(x), self.view2(x)
-        return _normalize(v1, self.pre), _normalize(v2, self.pre)
+        return normalize_channels(v1, self.pre), normalize_channels(v2, self.pre)

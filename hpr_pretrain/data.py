@@ -82,11 +82,11 @@ class FrameStore:
         return self._paths[j]
 
     def lengths(self) -> list[int]:
-        return [policy_data._frame_count(self._path(j), np.uint8, self.shape) for j in range(len(self.trajectories))]
+        return [policy_data.frame_count(self._path(j), np.uint8, self.shape) for j in range(len(self.trajectories))]
 
     def frames(self, j: int) -> np.memmap:
         if j not in self._maps:
-            self._maps[j] = policy_data._open_map(self._path(j), np.uint8, self.shape)
+            self._maps[j] = policy_data.open_frame_map(self._path(j), np.uint8, self.shape)
         return self._maps[j]
 
     def __getstate__(self) -> dict:

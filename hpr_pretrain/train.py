@@ -24,7 +24,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
 from policy.preprocess import PreprocessConfig, preprocess_rgb
-from policy.train import _rng_state, _set_rng_state
+from policy.train import rng_state, set_rng_state
 from stick_data.progress import progress_bar
 
 from . import checkpoint, data, dist
@@ -285,7 +285,7 @@ class Pretrainer:
 
     def state(self, augment_states: list[torch.Tensor] | None = None) -> dict:
         """Everything a resume needs; ``augment_states``: every rank's generator (default: this rank's)."""
-        rng = _rng_state()
+        rng = rng_state()
         if self.device.type == "cuda":
             rng["cuda"] = torch.cuda.get_rng_state(self.device)
         rng["augment"] = augment_states or [self.augment.generator.get_state()]
@@ -344,7 +344,7 @@ class Pretrainer:
         self.history = History(list(state["history"]), state["step_losses"].tolist())
         self.random_init_knn = state["random_init_knn"]
         rng = state["rng"]
-        _set_rng_state(rng)
+        set_rng_state(rng)
         if "cuda" in rng and self.device.type == "cuda":
             torch.cuda.set_rng_state(rng["cuda"], self.device)
         augment = rng["augment"]

@@ -220,12 +220,12 @@ def depth_cache(t: Trajectory, cfg: DataConfig) -> Path:
     return _cached_file(cache_folder(t, cfg.cache_dir), "depth", key, _write_depth(t, cfg.min_confidence))
 
 
-def _frame_count(path: Path, dtype: type, frame_shape: tuple[int, ...]) -> int:
+def frame_count(path: Path, dtype: type, frame_shape: tuple[int, ...]) -> int:
     return path.stat().st_size // (int(np.prod(frame_shape)) * np.dtype(dtype).itemsize)
 
 
-def _open_map(path: Path, dtype: type, frame_shape: tuple[int, ...]) -> np.memmap:
-    return np.memmap(path, dtype=dtype, mode="r", shape=(_frame_count(path, dtype, frame_shape), *frame_shape))
+def open_frame_map(path: Path, dtype: type, frame_shape: tuple[int, ...]) -> np.memmap:
+    return np.memmap(path, dtype=dtype, mode="r", shape=(frame_count(path, dtype, frame_shape), *frame_shape))
 
 
 # ---------------------------------------------------------------- dataset
@@ -271,9 +271,9 @@ class StickDataset(Dataset):
         """Build (or find) the caches and check that video, depth and labels agree in length."""
         rgb = rgb_cache(t, self.cfg)
         depth = depth_cache(t, self.cfg) if self.cfg.use_depth else None
-        lengths = {"labels": n_labels, "video": _frame_count(rgb, np.uint8, self._rgb_shape)}
+        lengths = {"labels": n_labels, "video": frame_count(rgb, np.uint8, self._rgb_shape)}
         if depth is not None:
-            lengths["depth"] = _frame_count(depth, np.float32, DEPTH_SHAPE)
+            lengths["depth"] = frame_count(depth, np.float32, DEPTH_SHAPE)
         n = min(lengths.values())
         if len(set(lengths.values())) > 1:
             warnings.warn(f"{t.folder}: frame counts differ {lengths}; using the first {n}", stacklevel=3)
@@ -288,8 +288,8 @@ class StickDataset(Dataset):
     def _arrays(self, j: int) -> tuple[np.memmap, np.memmap | None]:
         if j not in self._maps:
             s = self._sources[j]
-            depth = _open_map(s.depth, np.float32, DEPTH_SHAPE) if s.depth is not None else None
-            self._maps[j] = (_open_map(s.rgb, np.uint8, self._rgb_shape), depth)
+            depth = open_frame_map(s.depth, np.float32, DEPTH_SHAPE) if s.depth is not None else None
+            self._maps[j] = (open_frame_map(s.rgb, np.uint8, self._rgb_shape), depth)
         return self._maps[j]
 
     def __getstate__(self) -> dict:

@@ -91,12 +91,13 @@ def model_frames(rgb: ArrayLike, image_size: int) -> torch.Tensor:
     return torch.from_numpy(out).to(rgb.device if isinstance(rgb, torch.Tensor) else "cpu")
 
 
-def _to_unit_float(frames: torch.Tensor) -> torch.Tensor:
+def to_unit_float(frames: torch.Tensor) -> torch.Tensor:
     """uint8 (B, S, S, 3) -> float32 (B, 3, S, S) in [0, 1]."""
     return frames.permute(0, 3, 1, 2).float().div_(255.0)
 
 
-def _normalize(x: torch.Tensor, cfg: PreprocessConfig) -> torch.Tensor:
+def normalize_channels(x: torch.Tensor, cfg: PreprocessConfig) -> torch.Tensor:
+    """(B, 3, S, S) in [0, 1] -> standardized with the config's per-channel mean and std."""
     mean = torch.tensor(cfg.mean, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
     std = torch.tensor(cfg.std, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
     return (x - mean) / std
@@ -104,7 +105,7 @@ def _normalize(x: torch.Tensor, cfg: PreprocessConfig) -> torch.Tensor:
 
 def preprocess_rgb(rgb: ArrayLike, cfg: PreprocessConfig = PreprocessConfig()) -> torch.Tensor:
     """Eval / robot view: uint8 RGB ``(H, W, 3)`` or ``(B, H, W, 3)``, any size -> float32 ``(B, 3, S, S)``."""
-    return _normalize(_to_unit_float(model_frames(rgb, cfg.image_size)), cfg)
+    return normalize_channels(to_unit_float(model_frames(rgb, cfg.image_size)), cfg)
 
 
 # ---------------------------------------------------------------- depth
@@ -164,7 +165,7 @@ class AugmentConfig:
     blur_sigma: tuple[float, float] = (0.1, 2.0)  # at 224 px; scaled with image_size
 
 
-def _blur_kernel(image_size: int) -> int:
+def blur_kernel(image_size: int) -> int:
     """About a tenth of the image, odd (SimCLR's rule: 23 at 224)."""
     return max(3, (image_size // 10) | 1)
 
@@ -189,7 +190,7 @@ class TrainAugment(torch.nn.Module):
             K.RandomResizedCrop((s, s), scale=aug.crop_scale, ratio=aug.crop_ratio),
             K.ColorJitter(aug.jitter, aug.jitter, aug.jitter, aug.hue, p=aug.jitter_p),
             K.RandomGrayscale(p=aug.grayscale_p),
-            K.RandomGaussianBlur(_blur_kernel(s), sigma, p=aug.blur_p),
+            K.RandomGaussianBlur(blur_kernel(s), sigma, p=aug.blur_p),
         )
         self.generator = None if seed is None else torch.Generator().manual_seed(seed)
 
@@ -197,11 +198,11 @@ class TrainAugment(torch.nn.Module):
         size = self.cfg.image_size
         if tuple(rgb.shape[-3:-1]) not in {(MODEL_FRAME_SIZE, MODEL_FRAME_SIZE), (size, size)}:
             raise ValueError(f"dataset frames are {tuple(rgb.shape[-3:-1])}: cache them at 256 or at image_size {size}")
-        x = _to_unit_float(model_frames(rgb, size))
+        x = to_unit_float(model_frames(rgb, size))
         if self.generator is None:
-            return _normalize(self.augment(x), self.cfg)
+            return normalize_channels(self.augment(x), self.cfg)
         seed = int(torch.randint(2**62, (1,), generator=self.generator))
         devices = list(range(torch.cuda.device_count())) if x.is_cuda else []
         with torch.random.fork_rng(devices=devices):
             torch.manual_seed(seed)
-            return _normalize(self.augment(x), self.cfg)
+            return normalize_channels(self.augment(x), self.cfg)

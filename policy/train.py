@@ -95,14 +95,14 @@ def _schedule(optimizer, warmup_steps: int, total_steps: int):
     return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
 
 
-def _rng_state() -> dict:
+def rng_state() -> dict:
     """RNG states as tensors and numbers, so checkpoints load with ``weights_only=True``."""
     name, keys, pos, has_gauss, cached = np.random.get_state()
     return {"torch": torch.get_rng_state(), "python": random.getstate()[1],
             "numpy": [name, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, cached]}  # fmt: skip
 
 
-def _set_rng_state(state: dict) -> None:
+def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
     random.setstate((3, tuple(state["python"]), None))
     name, keys, pos, has_gauss, cached = state["numpy"]
@@ -164,7 +164,7 @@ def run(cfg: dict) -> dict:
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         start_epoch, best, history = state["epoch"] + 1, state["best_val_loss"], state["history"]
-        _set_rng_state(state["rng"])
+        set_rng_state(state["rng"])
 
     baseline = None
     for epoch in range(start_epoch, epochs):
@@ -196,7 +196,7 @@ def run(cfg: dict) -> dict:
               + (f"  (predict-the-mean {baseline:.4f})" if baseline is not None else ""), file=sys.stderr)  # fmt: skip
         extra = dict(epoch=epoch, val_loss=val, best_val_loss=min(best, val), history=history,
                      optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
-                     rng=_rng_state())  # fmt: skip
+                     rng=rng_state())  # fmt: skip
         if val_loader is None or val < best:
             best = val
             checkpoint.save(out / "best.pt", _payload(cfg, "bc", model, stats, pre, axis, **extra))
