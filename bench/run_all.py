@@ -6,6 +6,7 @@ machine: other jobs on the 2 cores make every number meaningless.
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import importlib
 import importlib.metadata
@@ -64,12 +65,22 @@ def run_one(name: str, work: Path) -> str:
     return module.markdown(module.run(work / name) if needs_dir else module.run())
 
 
-def main() -> int:
-    if len(sys.argv) == 3 and sys.argv[1] == "--one":
-        print(MARK + run_one(sys.argv[2], Path(tempfile.gettempdir()) / "dobbe_bench"))
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description="make bench: run every benchmark and write docs/benchmarks.md")
+    p.add_argument("--only", nargs="+", choices=list(BENCHMARKS), metavar="NAME",
+                   help=f"run only these ({', '.join(BENCHMARKS)}); printed, and written only with --out")  # fmt: skip
+    p.add_argument("--out", type=Path, help="markdown file to write (default docs/benchmarks.md for a full run)")
+    p.add_argument("--one", choices=list(BENCHMARKS), help=argparse.SUPPRESS)  # internal: one benchmark, this process
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    if args.one:
+        print(MARK + run_one(args.one, Path(tempfile.gettempdir()) / "dobbe_bench"))
         return 0
     sections = []
-    for name in BENCHMARKS:  # each in a fresh process: no state (GL contexts, thread pools) leaks between them
+    for name in args.only or BENCHMARKS:  # each in a fresh process: no state (GL contexts, thread pools) leaks
         print(f"bench: {name} ...", file=sys.stderr, flush=True)
         done = subprocess.run([sys.executable, __file__, "--one", name], capture_output=True, text=True)
         if done.returncode != 0:
@@ -78,7 +89,9 @@ def main() -> int:
         sections.append(done.stdout.split(MARK, 1)[1])
     text = "# Benchmarks\n\nWritten by `make bench`; numbers from one run on this machine:\n\n" + machine()
     text += "\n\n" + "\n".join(sections)
-    (ROOT / "docs" / "benchmarks.md").write_text(text)
+    out = args.out or (None if args.only else ROOT / "docs" / "benchmarks.md")  # a partial run keeps the full file
+    if out is not None:
+        out.write_text(text)
     print(text)
     return 0
 
