@@ -79,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         opts = _options(args)
         rows = ablate(args.name, args.out, opts)
         body = f"{ABLATIONS[args.name]} on `{opts.task}`.\n\n" + rows_table(rows)
-        append_results(args.results, f"Ablation: {args.name}", body)
+        on_task = "" if opts.task == DemoOptions.task else f" ({opts.task})"  # one section per ablation and task
+        append_results(args.results, f"Ablation: {args.name}{on_task}", body)
     print(body)
     print(json.dumps(rows))
     return 0
