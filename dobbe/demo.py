@@ -70,8 +70,8 @@ def _check(code: int, what: str) -> None:
 
 
 def simulator_fingerprint(task: str) -> str:
-    """Hash of what a simulated demo of ``task`` depends on: the sim and hardware sources (of the other
-    task families only their names, not their modules) and MuJoCo's version."""
+    """Hash of what a simulated demo of ``task`` depends on: MuJoCo's version and the sim and hardware
+    sources, leaving out the modules of the other task families (editing one task re-records only it)."""
     import inspect
 
     import mujoco
@@ -81,13 +81,12 @@ def simulator_fingerprint(task: str) -> str:
     from sim import tasks
 
     own = Path(inspect.getsourcefile(type(tasks.make(task)))).resolve()
-    task_folder = own.parent
+    shared = {"__init__.py", "base.py", own.name}  # of the task modules, the ones this task uses
     h = hashlib.sha1(mujoco.__version__.encode())
     for package in (sim, hardware):
         root = Path(package.__file__).parent
         for f in sorted(root.rglob("*.py")):
-            other_task = f.parent.resolve() == task_folder and f.name not in ("__init__.py", "base.py")
-            if other_task and f.resolve() != own:
+            if f.parent.resolve() == own.parent and f.name not in shared:
                 continue
             h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
     return h.hexdigest()[:16]

@@ -9,8 +9,8 @@ camera sees its own (the real Stick's tips are made to match the robot's, which 
 ``tests/test_sim_stick.py`` compares finger pixels of both cameras. An opening o in [0, 1] is the finger
 angle ``o * GRIPPER_RANGE[1]``, and ``set_gripper`` commands angles over ``GRIPPER_CTRL_RANGE`` as the
 robot's gripper servo is commanded. Collision: the robot's, pads included (``sim.stretch.model.PAD_COLLISION``,
-stiff contacts), and the same squeeze as the robot's servo, so a grasp looks the same to both cameras. A mocap body pulls the gripper through a stiff
-weld, so contacts push back physically.
+stiff contacts), with a squeeze matched to the robot's servo (``FINGER_FORCE``), so a grasp looks the same
+to both cameras. A mocap body pulls the gripper through a stiff weld, so contacts push back physically.
 """
 
 from __future__ import annotations
@@ -87,8 +87,8 @@ def attach_sg3_fingers(spec: mujoco.MjSpec, body: mujoco.MjsBody) -> None:
 
     They are taken from ``sim.stretch.stretch_spec()``, so the meshes, hinge axes, ``GRIPPER_RANGE`` limits
     and finger collision geoms are the robot's. Bodies and joints are renamed ``finger_{side}``; each finger
-    gets its own position actuator over ``GRIPPER_CTRL_RANGE`` with the robot servo's force limit (the fingers
-    close independently around an object).
+    gets its own position actuator over ``GRIPPER_CTRL_RANGE`` with the robot servo's gain and the force limit
+    ``FINGER_FORCE`` (the fingers close independently around an object).
     """
     robot = stretch_spec()
     for element in [*robot.actuators, *robot.equalities, *robot.tendons]:  # only the bodies are wanted

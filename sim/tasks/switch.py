@@ -15,8 +15,9 @@ PAD_HALF = 0.02  # half thickness of the fingertip pads along the pointing direc
 # How far the pads aim past the rocker's "on" face. A policy's press falls a few mm short of its demos' (at
 # 6 mm, 2 of 10 robot episodes stopped 1-3 mm short of flipping it), so a person presses firmly through.
 PRESS_PAST = 0.012
-# The rocker's stops are stiff (solreflimit): at the default softness a firm press pushed it ~0.15 rad
-# through its "on" stop, and released it sprang back to -0.09 rad, between off and on.
+# The rocker's stops are stiff: at the default softness a firm press pushed it ~0.15 rad through its "on"
+# stop, and released it sprang back to -0.09 rad, between off and on.
+STOP_SOLREF = "0.004 1"
 
 
 class SwitchPress(Task):
@@ -41,7 +42,7 @@ class SwitchPress(Task):
       <geom type="box" pos="0 0.05 0.65" size="0.25 0.05 0.65" material="panel_mat"/>
       <geom name="switch_plate" type="box" pos="0 -0.003 {h}" size="0.045 0.003 0.065" material="plate_mat"/>
       <body name="rocker" pos="0 {HINGE_Y} {h}">
-        <joint name="rocker_hinge" type="hinge" axis="1 0 0" range="{ON} {OFF}" solreflimit="0.004 1" frictionloss="0.08" damping="0.05" armature="0.001" margin="0.01"/>
+        <joint name="rocker_hinge" type="hinge" axis="1 0 0" range="{ON} {OFF}" solreflimit="{STOP_SOLREF}" frictionloss="0.08" damping="0.05" armature="0.001" margin="0.01"/>
         <geom name="rocker" type="box" size="0.022 0.006 0.032" material="rocker_mat" friction="1.0"/>
       </body>
     </body>""")
