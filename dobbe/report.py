@@ -113,7 +113,14 @@ def write_report(out: Path, summary: dict, episodes: list[Episode], grasp_world:
         f"![camera paths]({paths.name})",
     ]
     if strips:
-        lines += ["", f"![one success and one failure]({strips.name})"]
+        outcomes = {e.result.success for e in episodes if e.log}  # what strips_png could draw
+        caption = "one success and one failure"
+        if outcomes == {True}:
+            caption = "a success (no episode failed)"
+        elif outcomes == {False}:
+            caption = "a failure (no episode succeeded)"
+        lines += ["", f"![{caption}]({strips.name})"]
+
     if curve:
         lines += ["", f"![training curve]({curve.name})"]
     path = out / "report.md"
