@@ -50,6 +50,11 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--size", default="640x480")
     e.add_argument("--backend", default="auto", choices=("auto", "torch", "onnx"))
     e.add_argument("--depth-faults", default=None, choices=("lidar", "reflective"))
+    e.add_argument("--conditions", default=None, metavar="NAME[,NAME...]|all",
+                   help="'another day' conditions (sim.conditions; NAME@SEVERITY, A+B composes, 'all': nominal and "
+                        "each one): --episodes per condition, resumable, a table with 95 %% Wilson intervals")  # fmt: skip
+    e.add_argument("--episodes", type=int, default=None, help="episodes per condition (default 50)")
+    e.add_argument("--workers", type=int, default=0, help="parallel episode processes (default: one per core)")
     s = sub.add_parser("suite", help="every sim task family -> a results table in docs/results.md")
     _common(s, "runs/suite")
     s.add_argument("--tasks", nargs="+", default=None, help="subset of task families")
@@ -87,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    if args.conditions is not None:
+        return _eval_conditions(args)
     from .evaluation import evaluate, table
 
     episodes = evaluate(args.checkpoint, args.task, tuple(args.seeds), args.starts, args.out, rgb_size=parse_size(args.size),
@@ -103,6 +110,28 @@ def _eval(args: argparse.Namespace) -> int:
         write_report(args.out / "report", {**summary, "starts": len(episodes), "evaluated_on": "simulated Stretch",
                                            "encoder": "see checkpoint"}, episodes, grasp, [])  # fmt: skip
     print(json.dumps(summary))
+    return 0
+
+
+def _eval_conditions(args: argparse.Namespace) -> int:
+    import time
+
+    from sim import conditions
+
+    from .trials import EPISODES, evaluate_conditions, rates, rates_table, summary
+
+    try:
+        cells = [c.label for c in conditions.parse(args.conditions)]
+    except ValueError as e:
+        print(f"dobbe eval: {e}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    results = evaluate_conditions(args.checkpoint, args.task, cells, seed=args.seeds[0], episodes=args.episodes or EPISODES,
+                                  out=args.out, rgb_size=parse_size(args.size), backend=args.backend,
+                                  workers=args.workers)  # fmt: skip
+    per_cell = rates(results)
+    print(rates_table(per_cell))
+    print(json.dumps(summary(args.checkpoint, args.task, args.seeds[0], per_cell, time.perf_counter() - t0)))
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import cv2
 import mujoco
@@ -42,6 +43,9 @@ class RGBDCamera:
             ) from None
         self._depth.enable_depth_rendering()
         self.shadows = shadows  # shadows cost ~3x render time on the software renderer
+        # What stands between the renderer and the phone's output, in order: ``(rgb, depth) -> (rgb, depth)``
+        # (exposure, compression and depth faults of ``sim.conditions``); none in the nominal scene.
+        self.filters: list[Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]] = []
 
     def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """``(rgb uint8 (h, w, 3), depth float32 (dh, dw))``."""
@@ -52,6 +56,8 @@ class RGBDCamera:
         depth = self._depth.render().astype(np.float32)
         if self._depth_render != self.depth_size:
             depth = cv2.resize(depth, self.depth_size, interpolation=cv2.INTER_NEAREST)
+        for f in self.filters:
+            rgb, depth = f(rgb, depth)
         return rgb, depth
 
     def close(self) -> None:

@@ -122,25 +122,38 @@ def _frame_pose(body: mujoco.MjsBody) -> tuple[np.ndarray, np.ndarray]:
     return pos, quat
 
 
-def add_depth_faults(depth: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def add_depth_faults(
+    depth: np.ndarray, rng: np.random.Generator, severity: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """LiDAR-like faults: range-dependent noise, a few holes (NaN, as on reflective or dark
-    surfaces) and bleeding at depth edges; confidence drops where the depth is unreliable."""
+    surfaces) and bleeding at depth edges; confidence drops where the depth is unreliable. ``severity``
+    scales the noise, the share of bleeding edge pixels and the number of holes (1: up to 3)."""
     d = depth.astype(np.float32).copy()
     conf = np.full(d.shape, 2, np.uint8)
-    d += rng.normal(0.0, 1.0, d.shape).astype(np.float32) * 0.004 * d * d
+    d += rng.normal(0.0, 1.0, d.shape).astype(np.float32) * 0.004 * severity * d * d
     edges = np.zeros(d.shape, bool)
     edges[:, 1:] |= np.abs(np.diff(depth, axis=1)) > 0.05
     edges[1:, :] |= np.abs(np.diff(depth, axis=0)) > 0.05
     conf[edges] = 1
-    bleed = edges & (rng.random(d.shape) < 0.5)
+    bleed = edges & (rng.random(d.shape) < 0.5 * min(severity, 2.0))
     d[bleed] = np.roll(d, 1, axis=1)[bleed]
     rows, cols = d.shape
-    for _ in range(int(rng.integers(0, 4))):
+    for _ in range(int(rng.integers(0, max(1, round(4 * severity))))):
         r, c = int(rng.integers(0, rows)), int(rng.integers(0, cols))
         h, w = int(rng.integers(3, rows // 8)), int(rng.integers(3, cols // 8))
         d[r : r + h, c : c + w] = np.nan
         conf[r : r + h, c : c + w] = 0
     return d, conf
+
+
+def reflective_depth(depth: np.ndarray, rng: np.random.Generator, severity: float = 1.0) -> np.ndarray:
+    """A shiny fixture front: the LiDAR sees the reflected room, 0.3-1 m too far (times ``severity``), over the
+    middle of the view (the paper's failure on reflective surfaces)."""
+    d = depth.copy()
+    rows, cols = d.shape
+    r0, c0 = int(rng.integers(rows // 6, rows // 3)), int(rng.integers(cols // 6, cols // 3))
+    d[r0 : rows - r0, c0 : cols - c0] += rng.uniform(0.3, 1.0) * severity
+    return d
 
 
 def min_jerk(s: float) -> float:

@@ -9,6 +9,7 @@ and the iPhone camera sits at ``hardware.DOBBE_MOUNT`` in W, exactly as on the r
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -63,10 +64,14 @@ class Task(abc.ABC):
     # Metres in front of the grasp point where demonstrations (the grid) and evaluations start. The robot
     # reaches forward only with its arm (0.52 m), so start distance + the task's forward travel must fit.
     start_distance: ClassVar[float] = 0.35
+    # The bodies (children of the world) that make the fixture, moved together when it is displaced.
+    fixture_bodies: ClassVar[tuple[str, ...]] = ("cabinet",)
 
     def __init__(self, seed: int = 0, shadows: bool = True):
         self.seed = seed
         self.shadows = shadows
+        # Additions to the scene after the room and the fixture (``sim.conditions``); none in the nominal scene.
+        self.scene_edits: list[Callable[[MJCFParts], None]] = []
         self.rng = np.random.default_rng(seed)
         self.sample(self.rng)
 
@@ -90,6 +95,11 @@ class Task(abc.ABC):
     @abc.abstractmethod
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         """Whether the task is done, judged on physical state only."""
+
+    def surfaces(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Free horizontal surfaces by the fixture where things can stand: (centre, half extents x y), in the
+        fixture frame; default none."""
+        return []
 
     def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Set the fixture's initial state (e.g. a drawer already open); default: as built."""
@@ -125,6 +135,8 @@ class Task(abc.ABC):
         parts = MJCFParts()
         add_room(parts, np.random.default_rng(self.seed + 7919), shadows=self.shadows)
         self.add_fixture(parts)
+        for edit in self.scene_edits:
+            edit(parts)
         return parts
 
     def stick_starts(self, grid: tuple[int, int] = (5, 5), distance: float | None = None,

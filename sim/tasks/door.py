@@ -65,6 +65,9 @@ class DoorOpen(Task):
     def grasp_pose(self) -> np.ndarray:
         return self._grasp_at(0.0)
 
+    def surfaces(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        return [(np.array([0.0, 0.22, self.height]), np.array([self.width / 2, 0.21]))]  # the cabinet's top
+
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
         g = jitter(self.grasp_pose(), rng, 0.003)
         z = g[:3, 2]

@@ -54,6 +54,9 @@ class DrawerOpen(Task):
     def grasp_pose(self) -> np.ndarray:
         return facing_pose(self.to_world(self._handle_local - [0.0, self.initial_open, 0.0]), self.inward())
 
+    def surfaces(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        return [(np.array([0.0, 0.22, self.height]), np.array([0.24, 0.21]))]  # the cabinet's top
+
     def expert(self, start: np.ndarray, rng: np.random.Generator) -> list[Segment]:
         g = jitter(self.grasp_pose(), rng, 0.003)
         z = g[:3, 2]

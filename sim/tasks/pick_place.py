@@ -53,6 +53,12 @@ class PickPlace(Task):
       <geom name="block" type="box" size="{vec(BLOCK_HALF)}" material="block_mat" mass="0.1" friction="1.2"/>
     </body>""")
 
+    fixture_bodies = ("table", "block")
+
+    def surfaces(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The back of the table, behind the block and the bin (the robot's way to both stays clear)."""
+        return [(np.array([0.0, 0.34, self.table_height]), np.array([0.38, 0.05]))]
+
     def grasp_pose(self) -> np.ndarray:
         """Fingers closing sideways around the block, a little above its middle."""
         centre = self.block_local + [0.0, 0.0, self.table_height + BLOCK_HALF[2] + 0.01]

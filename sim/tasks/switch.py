@@ -47,6 +47,11 @@ class SwitchPress(Task):
       </body>
     </body>""")
 
+    fixture_bodies = ("switch_panel",)
+
+    def surfaces(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        return [(np.array([0.0, 0.05, 1.3]), np.array([0.24, 0.05]))]  # the top of the wall panel
+
     def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         data.qpos[model.joint("rocker_hinge").qposadr[0]] = OFF
 

@@ -1,0 +1,67 @@
+"""Success rates with their uncertainty: the 95 % Wilson score interval, and the rule by which ``dobbe`` calls
+two variants different (their intervals do not overlap). Wilson rather than the normal approximation because
+the normal interval collapses to zero width at 0/n and n/n, exactly where saturated evaluations sit."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile
+
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval (Wilson 1927) for ``successes`` out of ``n``; ``(0, 1)`` when ``n`` is 0."""
+    if n < 0 or not 0 <= successes <= max(n, 0):
+        raise ValueError(f"need 0 <= successes <= n, got {successes}/{n}")
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def episodes_for_half_width(half_width: float, rate: float = 0.5, z: float = Z95) -> int:
+    """The fewest episodes whose Wilson interval at ``rate`` is no wider than +-``half_width``."""
+    n = 1
+    while True:
+        lo, hi = wilson(round(rate * n), n, z)
+        if (hi - lo) / 2 <= half_width:
+            return n
+        n += 1
+
+
+@dataclass(frozen=True)
+class Rate:
+    successes: int
+    episodes: int
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.episodes if self.episodes else 0.0
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson(self.successes, self.episodes)
+
+    def text(self) -> str:
+        lo, hi = self.interval
+        return f"{self.successes}/{self.episodes} = {100 * self.rate:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+    def as_dict(self) -> dict:
+        lo, hi = self.interval
+        return {"episodes": self.episodes, "successes": self.successes, "success_rate": round(self.rate, 4),
+                "wilson95": [round(lo, 4), round(hi, 4)]}  # fmt: skip
+
+
+def compare(a: Rate, b: Rate) -> str:
+    """``">"`` or ``"<"`` when the 95 % Wilson intervals of ``a`` and ``b`` do not overlap, else ``"~"`` (not
+    told apart: a conservative rule, roughly a test at the 0.5 % level for equal sample sizes)."""
+    (alo, ahi), (blo, bhi) = a.interval, b.interval
+    if alo > bhi:
+        return ">"
+    if ahi < blo:
+        return "<"
+    return "~"

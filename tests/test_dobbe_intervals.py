@@ -1,0 +1,55 @@
+"""The interval math behind every table: Wilson intervals against known values, the episode count per cell,
+and the rule that calls two variants different."""
+
+from __future__ import annotations
+
+import pytest
+from scipy.stats import binomtest
+
+from dobbe.intervals import Rate, compare, episodes_for_half_width, wilson
+from dobbe.trials import EPISODES
+
+# (successes, n) -> Wilson 95 % bounds, from the closed form z^2/(n+z^2) at the ends and Wilson (1927) inside
+KNOWN = {
+    (0, 45): (0.0, 0.078652),
+    (23, 45): (0.370045, 0.650430),
+    (45, 45): (0.921348, 1.0),
+    (7, 10): (0.396778, 0.892209),
+    (10, 10): (0.722467, 1.0),
+}
+
+
+@pytest.mark.parametrize(("k", "n"), sorted(KNOWN))
+def test_wilson_matches_known_values_and_scipy(k, n):
+    lo, hi = wilson(k, n)
+    assert (lo, hi) == pytest.approx(KNOWN[(k, n)], abs=2e-6)
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    assert (lo, hi) == pytest.approx((ci.low, ci.high), abs=1e-9)
+
+
+def test_wilson_refuses_impossible_counts_and_is_uninformative_without_episodes():
+    with pytest.raises(ValueError):
+        wilson(5, 4)
+    with pytest.raises(ValueError):
+        wilson(-1, 4)
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+def test_ten_episodes_cannot_tell_a_perfect_score_from_seventy_percent():
+    assert compare(Rate(10, 10), Rate(7, 10)) == "~"  # the old ablations' 10/10 vs 7/10
+
+
+def test_the_default_cell_size_gives_at_most_15_points_half_width():
+    assert episodes_for_half_width(0.15) <= 45 <= EPISODES
+    for k in range(EPISODES + 1):
+        lo, hi = wilson(k, EPISODES)
+        assert (hi - lo) / 2 <= 0.15, k
+
+
+def test_variants_are_different_only_when_their_intervals_separate():
+    assert compare(Rate(40, 50), Rate(15, 50)) == ">"  # [67, 89] vs [19, 44]
+    assert compare(Rate(15, 50), Rate(40, 50)) == "<"
+    assert compare(Rate(30, 50), Rate(22, 50)) == "~"  # 60 % vs 44 %: overlapping intervals
+    assert Rate(23, 45).text() == "23/45 = 51 % [37, 65]"
+    assert Rate(23, 45).as_dict() == {"episodes": 45, "successes": 23, "success_rate": 0.5111,
+                                      "wilson95": [0.37, 0.6504]}  # fmt: skip

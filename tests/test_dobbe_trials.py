@@ -1,0 +1,64 @@
+"""`dobbe eval --conditions`: episodes per cell through the robot server's loop, resumable from the per-episode
+results on disk, the same results whether run in one process or several, and a summary with intervals."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from test_policy_runtime import make_checkpoint
+
+from dobbe.cli import main as dobbe
+from dobbe.trials import evaluate_conditions, rates
+
+SIZE = (160, 120)
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    # untrained: each episode runs to a stop without success, which is all resuming needs
+    return make_checkpoint(tmp_path_factory.mktemp("ckpt") / "best.pt")
+
+
+def test_a_rerun_skips_the_episodes_on_disk_and_runs_only_the_missing(ckpt, tmp_path, monkeypatch):
+    out = tmp_path / "eval"
+    first = evaluate_conditions(ckpt, "drawer_open", ["mount"], episodes=2, out=out, rgb_size=SIZE, workers=1,
+                                progress=False)  # fmt: skip
+    assert [r["index"] for r in first["mount"]] == [0, 1] and [r["start"] for r in first["mount"]] == [0, 1]
+    files = sorted((out / "mount").glob("episode_*.json"))
+    assert [f.name for f in files] == ["episode_000.json", "episode_001.json"]
+    ran = []
+    import dobbe.trials as trials
+
+    real = trials.run_episode
+    monkeypatch.setattr(trials, "run_episode", lambda job: ran.append(job.index) or real(job))
+    again = evaluate_conditions(ckpt, "drawer_open", ["mount"], episodes=3, out=out, rgb_size=SIZE, workers=1,
+                                progress=False)  # fmt: skip
+    assert ran == [2]  # 0 and 1 were read back
+    assert again["mount"][:2] == first["mount"] and again["mount"][2]["index"] == 2
+    assert rates(again)["mount"].episodes == 3
+
+
+def test_results_of_another_checkpoint_are_never_mixed_in(ckpt, tmp_path):
+    out = tmp_path / "eval"
+    evaluate_conditions(ckpt, "drawer_open", ["nominal"], episodes=1, out=out, rgb_size=SIZE, workers=1, progress=False)
+    other = make_checkpoint(tmp_path / "other.pt", seed=1)
+    with pytest.raises(ValueError, match="results of another evaluation"):
+        evaluate_conditions(other, "drawer_open", ["nominal"], episodes=1, out=out, rgb_size=SIZE, workers=1,
+                            progress=False)  # fmt: skip
+
+
+def test_the_cli_prints_a_table_and_one_json_line_with_wilson_intervals(ckpt, tmp_path, capsys):
+    out = tmp_path / "eval"
+    code = dobbe(["eval", str(ckpt), "--conditions", "nominal,start_noise@0.5", "--episodes", "2", "--workers", "2",
+                  "--size", "160x120", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads(lines[-1])
+    assert set(summary["conditions"]) == {"nominal", "start_noise@0.5"}
+    for cell in summary["conditions"].values():
+        assert cell["episodes"] == 2 and 0 <= cell["successes"] <= 2
+        lo, hi = cell["wilson95"]
+        assert 0 <= lo <= cell["success_rate"] <= hi <= 1
+    assert any(line.startswith("| start_noise@0.5 | 2 |") for line in lines)
+    assert dobbe(["eval", str(ckpt), "--conditions", "sunshine", "--out", str(out)]) == 2
