@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 import sim  # noqa: F401  first: chooses MuJoCo's GL backend before anything imports mujoco
+from hardware.stretch.urdf import write_urdf
 from robot_server.kinematics import EXPAND, StretchKinematics, q_from_state, state_from_q
-from robot_server.urdf import write_urdf
 from sim.stretch import StretchJointState
 from stick_data import pose
 

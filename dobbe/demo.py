@@ -159,10 +159,10 @@ def train_policy(dataset: Path, out: Path, overrides: list[str], stages: Stages)
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
+    from configs import config_dir
     from policy import train
 
-    config_dir = Path(train.__file__).resolve().parent.parent / "configs" / "finetune"
-    with initialize_config_dir(config_dir=str(config_dir), version_base=None):
+    with initialize_config_dir(config_dir=str(config_dir("finetune")), version_base=None):
         cfg = compose(config_name="cpu", overrides=[f"data.root={dataset}", f"out_dir={out}", *overrides])
     return stages.run("policy train", lambda: train.run(OmegaConf.to_container(cfg, resolve=True)))
 

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
+
+from configs import config_dir
 
 from .config import PretrainConfig
 from .train import run
 
-CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs" / "pretrain")
+CONFIG_DIR = str(config_dir("pretrain"))
 
 
 def main() -> None:

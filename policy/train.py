@@ -232,7 +232,9 @@ def main() -> None:
     import hydra
     from omegaconf import OmegaConf
 
-    config_dir = str(Path(__file__).resolve().parent.parent / "configs" / "finetune")
+    from configs import config_dir as stage_configs
+
+    config_dir = str(stage_configs("finetune"))
 
     @hydra.main(config_path=config_dir, config_name="cpu", version_base=None)
     def _app(cfg) -> None:

@@ -10,16 +10,16 @@ import sys
 import time
 from pathlib import Path
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "robot"
-
 
 def run_loop(overrides: list[str]) -> int:
     import hydra
     from omegaconf import OmegaConf
 
+    from configs import config_dir
+
     from .runner import run
 
-    @hydra.main(config_path=str(CONFIG_DIR), config_name="default", version_base=None)
+    @hydra.main(config_path=str(config_dir("robot")), config_name="default", version_base=None)
     def _app(cfg) -> None:
         run(OmegaConf.to_container(cfg, resolve=True))
 
@@ -29,7 +29,7 @@ def run_loop(overrides: list[str]) -> int:
 
 
 def run_urdf(args: argparse.Namespace) -> int:
-    from .urdf import write_urdf
+    from hardware.stretch.urdf import write_urdf
 
     path = write_urdf(args.out)
     print(f"{path}: Stretch SE3 + dex wrist with the base-x joint and the iPhone camera link")

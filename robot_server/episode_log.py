@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from hardware import iphone_fovy, pinhole_intrinsics
-from sim.stretch.model import GRIPPER_RANGE, StretchJointState
+from hardware.stretch import GRIPPER_RANGE, StretchJointState
 from stick_data.atomic import write_bytes_atomic
 from stick_data.r3d import R3DWriter
 

@@ -2,8 +2,9 @@
 
 ``Robot``: the joint state, synchronous joint-target commands, hold, home. ``Camera``: the latest
 RGB-D frame with a timestamp on the ``time.monotonic()`` clock, so the loop can refuse stale frames.
-Implementations: ``backends.sim`` (the MuJoCo Stretch and its wrist camera), ``backends.stretch``
-(``stretch_body``), ``cameras.record3d`` (the iPhone over USB), ``cameras.replay`` (a recording).
+Implementations (chosen by type in ``registry``): ``backends.sim`` (the MuJoCo Stretch and its wrist
+camera), ``backends.stretch`` (``stretch_body``), ``cameras.record3d`` (the iPhone over USB),
+``cameras.replay`` (a recording).
 """
 
 from __future__ import annotations
@@ -15,8 +16,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from sim.robot_env import MoveResult  # reached, seconds, joints: one record for both backends
-from sim.stretch.model import StretchJointState
+from hardware.stretch import MoveResult, StretchJointState  # one record and one state for every backend
 
 __all__ = ["CameraFrame", "CameraLost", "Camera", "MoveResult", "Robot", "StretchJointState"]
 
@@ -75,9 +75,14 @@ class Robot(Protocol):
         """Lift, arm, wrist and gripper to the home pose. Never drives the base."""
         ...
 
+    @property
+    def num_starts(self) -> int:
+        """How many episode starts the robot knows (``start(i)`` takes ``i`` modulo this)."""
+        ...
+
     def start(self, i: int) -> None:
-        """Go to evaluation start i: the home pose offset by ``sim.robot_env.EVAL_STARTS[i]`` (lateral via
-        the base, height via the lift). The simulator also resets the scene."""
+        """Go to episode start i: the simulator's evaluation start i (and the scene reset), or on the real
+        robot the home pose offset by the configured start i (lateral via the base, height via the lift)."""
         ...
 
     def close(self) -> None: ...

@@ -1,6 +1,6 @@
 """Forward and inverse kinematics of the iPhone camera on the Stretch (formats.md section 6).
 
-The chain ``base_x_root -> iphone_camera`` of :mod:`robot_server.urdf` is parsed once by pytorch-kinematics
+The chain ``base_x_root -> iphone_camera`` of :mod:`hardware.stretch.urdf` is parsed once by pytorch-kinematics
 (float64). Its fixed transforms and joint axes are then frozen into a numpy product of 4x4s: one FK plus the
 analytic geometric Jacobian costs ~0.1 ms there, against ~0.5-1 ms for pytorch-kinematics' own
 ``chain.jacobian`` on one configuration (``bench/bench_ik.py``), and IK evaluates both a few times per solve.
@@ -15,15 +15,36 @@ kept, so an unreachable goal yields ``converged=False`` and a nearby, in-limit s
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
-import pytorch_kinematics as pk
 import torch
 
-from robot_server.urdf import CAMERA_LINK, ROOT_LINK, build_urdf
-from sim.stretch.model import ARM_JOINTS, StretchJointState
+from hardware.stretch import ARM_JOINTS, StretchJointState, WristLimits
+from hardware.stretch.urdf import CAMERA_LINK, ROOT_LINK, build_urdf
 from stick_data import pose
+
+
+def _import_pytorch_kinematics():
+    """pytorch-kinematics imports MuJoCo for its MJCF reader whenever MuJoCo is installed (its ``__init__``
+    tries ``pytorch_kinematics.mjcf`` and skips it on ImportError). The robot server reads URDF only, and
+    the robot's computer never loads the simulator, so MuJoCo is hidden during that import unless
+    something already loaded it."""
+    if "mujoco" in sys.modules:
+        import pytorch_kinematics
+
+        return pytorch_kinematics
+    sys.modules["mujoco"] = None  # makes ``import mujoco`` raise ImportError
+    try:
+        import pytorch_kinematics
+    finally:
+        if sys.modules.get("mujoco", 0) is None:
+            del sys.modules["mujoco"]
+    return pytorch_kinematics
+
+
+pk = _import_pytorch_kinematics()
 
 JOINT_NAMES = (
     "joint_base_x",
@@ -41,15 +62,6 @@ EXPAND[[0, 1, 6, 7, 8], [0, 1, 3, 4, 5]] = 1.0
 EXPAND[2:6, 2] = 1.0 / len(ARM_JOINTS)
 _EYE3 = np.eye(3)
 _CROSS_1, _CROSS_2 = [1, 2, 0], [2, 0, 1]  # a x b = a[1] b[2] - a[2] b[1], cyclically
-
-
-@dataclass(frozen=True)
-class WristLimits:
-    """The wrist ranges the original Dobb-E applied (rad), tighter than the URDF's; intersected with it."""
-
-    yaw: tuple[float, float] = (-0.4, 1.7)
-    pitch: tuple[float, float] = (-0.8, 0.2)
-    roll: tuple[float, float] = (-np.pi / 2, np.pi / 2)  # the original's +-1.57, exactly a quarter turn
 
 
 @dataclass(frozen=True)

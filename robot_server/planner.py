@@ -13,14 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.stretch.model import GRIPPER_CTRL_RANGE, GRIPPER_RANGE, StretchJointState
+from hardware.stretch import GRIPPER_CLOSED, GRIPPER_OPEN, StretchJointState
 from stick_data import pose
 
 from .kinematics import IKResult, StretchKinematics
 from .safety import SafetyConfig, UnsafeAction, clip_motion, clip_to_workspace, validate_action
-
-GRIPPER_OPEN = GRIPPER_RANGE[1]  # finger angle (rad) commanded for "open"
-GRIPPER_CLOSED = GRIPPER_CTRL_RANGE[0]  # below "pads touching": close hard, so a grasp holds
 
 
 def action_to_camera_motion(action: np.ndarray, axis_change: str) -> np.ndarray:

@@ -1,7 +1,8 @@
 """``robot-server run``: build robot, camera, policy and loop from the config, run the episodes (scripted,
 or from the keyboard), and end with one JSON line on stdout.
 
-Scripted: ``episodes`` episodes, episode j from evaluation start ``first_start + j`` (mod 10); success from
+Scripted: ``episodes`` episodes, episode j from start ``first_start + j`` (modulo the robot's number of
+starts: the simulator's 10 evaluation starts, the real robot's configured ones); success from
 the sim's predicate, or asked of the operator on the real robot. Interactive (``interactive=true``):
 commands ``home``, ``start [I]``, ``step``, ``run [N]``, ``stop`` (ends a ``run`` between steps), ``status``,
 ``quit``, read on a thread so ``stop`` works while the robot runs.
@@ -18,14 +19,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
-from sim.robot_env import EVAL_STARTS
-from sim.stretch.model import StretchJointState
-
 from .episode_log import EpisodeRecorder
 from .interfaces import Camera, Robot
 from .kinematics import StretchKinematics
 from .loop import ActingPolicy, ControlLoop, EpisodeResult
 from .planner import MotionPlanner
+from .registry import make_camera, make_robot
 from .safety import SafetyConfig
 
 
@@ -64,39 +63,15 @@ def build_policy(cfg: dict) -> ActingPolicy:
 
 
 def build_robot_and_camera(cfg: dict) -> tuple[Robot, Camera, Callable[[], bool] | None]:
-    kind, camera_kind = cfg.get("robot", "sim"), cfg.get("camera", "auto")
-    if kind == "sim":
-        from sim.robot_env import StretchEnv
-
-        from .backends.sim import SimCamera, SimRobot
-
-        env = StretchEnv(cfg["task"], seed=int(cfg.get("seed", 0)), rgb_size=tuple(cfg.get("rgb_size", (640, 480))))
-        robot = SimRobot(env)
-        faults = cfg.get("sim_depth_faults")
-        camera = SimCamera(env, depth_faults=faults) if camera_kind in ("auto", "sim") else _camera(cfg, camera_kind)
-        return robot, camera, robot.success
-    if kind == "stretch":
-        from .backends.stretch import StretchBodyConfig, StretchBodyRobot
-
-        home = StretchJointState(base_x=0.0, **dict(cfg.get("stretch", {}).get("home", {})))
-        stretch_cfg = StretchBodyConfig(home=home, gripper_open_pct=float(cfg["stretch"].get("gripper_open_pct", 50)))
-        camera = _camera(cfg, "record3d" if camera_kind == "auto" else camera_kind)
-        return StretchBodyRobot(stretch_cfg), camera, None
-    raise ValueError(f"robot must be sim or stretch, got {kind!r}")
-
-
-def _camera(cfg: dict, kind: str) -> Camera:
-    if kind == "record3d":
-        from .cameras.record3d import Record3DCamera
-
-        return Record3DCamera(int(cfg.get("camera_device", 0)))
-    if kind == "replay":
-        from .cameras.replay import ReplayCamera
-
-        if not cfg.get("camera_file"):
-            raise ValueError("camera=replay needs camera_file=RECORDING.r3d")
-        return ReplayCamera(cfg["camera_file"])
-    raise ValueError(f"camera must be auto, sim, record3d or replay, got {kind!r}")
+    """The ``robot=`` and ``camera=`` types of the config, from ``registry``; the robot is closed again
+    when its camera cannot be opened."""
+    setup = make_robot(cfg)
+    try:
+        camera = make_camera(cfg, setup)
+    except BaseException:
+        setup.robot.close()
+        raise
+    return setup.robot, camera, setup.judge
 
 
 def build_session(cfg: dict) -> Session:
@@ -155,8 +130,9 @@ def run(cfg: dict, stdin: IO[str] | None = None, stdout: IO[str] | None = None) 
             results = Console(session, stdin, stdout).serve()
         else:
             first = int(cfg.get("first_start", 0))
-            for j in range(int(cfg.get("episodes", len(EVAL_STARTS)))):
-                start = (first + j) % len(EVAL_STARTS)
+            starts = session.robot.num_starts
+            for j in range(int(cfg.get("episodes", starts))):
+                start = (first + j) % starts
                 r = run_one(session, start, j, ask=lambda q: _ask(q, stdin, stdout))
                 results.append(r)
                 print(f"episode {j + 1}: start {start}: {'success' if r.success else 'failure'} ({r.end_reason}) "
@@ -232,7 +208,7 @@ class Console:
         if command == "home":
             self.say(f"home: {'reached' if s.robot.home(timeout=15.0).reached else 'NOT reached'}")
         elif command == "start":
-            self.start_index = int(args[0]) % len(EVAL_STARTS) if args else self.start_index
+            self.start_index = int(args[0]) % s.robot.num_starts if args else self.start_index
             s.robot.start(self.start_index)
             self.say(f"at start {self.start_index}")
         elif command == "step":

@@ -17,13 +17,13 @@ import mujoco
 import numpy as np
 
 from hardware import iphone_fovy
+from hardware.stretch import GRIPPER_RANGE, MoveResult, StretchJointState, arrived
 from stick_data import pose
 
 from . import tasks
 from .render import RGBDCamera, camera_to_world
 from .scene import TIMESTEP
-from .stretch import ROOT_BODY, StretchJointState, set_joint_positions, set_physics_options, set_targets, stretch_spec
-from .stretch.model import GRIPPER_RANGE
+from .stretch import ROOT_BODY, read_joints, set_joint_positions, set_physics_options, set_targets, stretch_spec
 
 PREFIX = "robot/"
 NOMINAL_ARM = 0.05  # arm extension at the evaluation starts: leaves 0.47 m of the 0.52 m reach to go forward
@@ -33,18 +33,6 @@ EVAL_STARTS: tuple[tuple[float, float], ...] = (
     (-0.09, -0.02), (-0.09, 0.06), (-0.03, -0.06), (-0.03, 0.02), (0.03, -0.02),
     (0.03, 0.06), (0.09, -0.06), (0.09, 0.02), (-0.06, -0.06), (0.06, 0.06),
 )  # fmt: skip
-POSITION_TOL, ANGLE_TOL = 0.005, 0.02  # "reached": metres, radians
-
-
-def arrived(name: str, target: float, now: float, before: float, position_tol: float = POSITION_TOL,
-            angle_tol: float = ANGLE_TOL, still_tol: float = 1e-4) -> bool:  # fmt: skip
-    """A commanded joint has arrived: it is still, and within tolerance of its target; the gripper only has to
-    stop, since a grasped object stops it short. Shared by the simulated and the real robot."""
-    still = abs(now - before) < still_tol
-    if name == "gripper":
-        return still
-    tol = position_tol if name in ("base_x", "lift", "arm") else angle_tol
-    return abs(now - target) < tol and still
 
 
 @lru_cache(maxsize=1)
@@ -65,13 +53,6 @@ class Observation:
     joints: StretchJointState
     camera_pose: np.ndarray  # 4x4 camera-to-world (ARKit axes)
     time: float  # simulated seconds since reset
-
-
-@dataclass
-class MoveResult:
-    reached: bool
-    seconds: float  # simulated time the move took
-    joints: StretchJointState
 
 
 class StretchEnv:
@@ -127,7 +108,7 @@ class StretchEnv:
         return self.observe() if self.camera is not None else None
 
     def joints(self) -> StretchJointState:
-        return StretchJointState.read(self.model, self.data, PREFIX)
+        return read_joints(self.model, self.data, PREFIX)
 
     def wrist_pose(self) -> np.ndarray:
         b = self.model.body(PREFIX + "link_wrist_roll").id

@@ -15,6 +15,7 @@ import pytest
 from fakes import record3d as fake_record3d
 from fakes import stretch_body as fake_stretch_body
 
+from hardware.stretch import StretchJointState
 from robot_server.backends.stretch import StretchBodyConfig, StretchBodyRobot
 from robot_server.cameras.record3d import Record3DCamera
 from robot_server.cameras.replay import ReplayCamera
@@ -22,8 +23,6 @@ from robot_server.interfaces import CameraLost
 from robot_server.kinematics import StretchKinematics
 from robot_server.loop import ControlLoop
 from robot_server.planner import MotionPlanner
-from sim.robot_env import EVAL_STARTS
-from sim.stretch.model import StretchJointState
 from stick_data import synthetic
 from stick_data.image import to_landscape_rgb
 
@@ -35,7 +34,11 @@ def stretch(monkeypatch):
     package = fake_stretch_body.module()
     monkeypatch.setitem(sys.modules, "stretch_body", package)
     monkeypatch.setitem(sys.modules, "stretch_body.robot", package.robot)
-    robot = StretchBodyRobot(StretchBodyConfig(home=StretchJointState(base_x=0.0, lift=0.8, arm=0.05), poll_s=0.0))
+    offsets = ((0.0, 0.0), (0.03, -0.02))
+    config = StretchBodyConfig(
+        home=StretchJointState(base_x=0.0, lift=0.8, arm=0.05), poll_s=0.0, start_offsets=offsets
+    )
+    robot = StretchBodyRobot(config)
     yield robot
     robot.close()
 
@@ -70,8 +73,8 @@ def test_homing_never_drives_the_base_and_starts_offset_from_home(stretch):
     assert stretch.joints().base_x == pytest.approx(0.1, abs=1e-3) and stretch.joints().lift == pytest.approx(
         0.8, abs=1e-3
     )
-    stretch.start(3)
-    lateral, height = EVAL_STARTS[3]
+    stretch.start(3)  # modulo the 2 configured starts: start 1
+    lateral, height = stretch.config.start_offsets[1]
     assert stretch.joints().base_x == pytest.approx(lateral, abs=1e-3)
     assert stretch.joints().lift == pytest.approx(0.8 + height, abs=1e-3)
     fake.log.clear()

@@ -13,8 +13,8 @@ import torch
 import yourdfpy
 
 from hardware import DOBBE_MOUNT
+from hardware.stretch.urdf import BASE_X_JOINT, CAMERA_JOINT, CAMERA_LINK, ROOT_LINK, write_urdf
 from robot_server.kinematics import EXPAND, StretchKinematics, WristLimits, q_from_state, state_from_q
-from robot_server.urdf import BASE_X_JOINT, CAMERA_JOINT, CAMERA_LINK, ROOT_LINK, write_urdf
 from sim.robot_env import PREFIX, StretchEnv
 from sim.stretch import StretchJointState, set_joint_positions
 from stick_data import pose

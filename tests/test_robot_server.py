@@ -12,6 +12,7 @@ import zipfile
 import numpy as np
 import pytest
 
+from hardware.stretch import StretchJointState
 from robot_server.backends.sim import SimCamera, SimRobot
 from robot_server.episode_log import EpisodeRecorder
 from robot_server.interfaces import CameraFrame, CameraLost
@@ -22,7 +23,6 @@ from robot_server.safety import SafetyConfig, UnsafeAction, validate_action
 from sim import tasks
 from sim.robot_env import StretchEnv
 from sim.stick import StickSim
-from sim.stretch.model import StretchJointState
 from stick_data import pose
 from stick_data.r3d import R3DReader
 

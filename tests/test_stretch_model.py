@@ -118,7 +118,7 @@ def test_commanded_target_is_reached_and_held(scene: mujoco.MjModel, name: str, 
     while elapsed < budget and error > TOL[name]:
         mujoco.mj_step(scene, data, chunk)
         elapsed += chunk * scene.opt.timestep
-        now = StretchJointState.read(scene, data, PREFIX)
+        now = stretch.read_joints(scene, data, PREFIX)
         error = abs(getattr(now, name) - target)
         overshoot = (getattr(now, name) - target) * np.sign(target - getattr(START, name))
         assert overshoot < TOL[name], f"{name} overshot {target} by {overshoot}"
@@ -126,7 +126,7 @@ def test_commanded_target_is_reached_and_held(scene: mujoco.MjModel, name: str, 
     expected = {**START.as_dict(), name: target}
     for _ in range(10):  # and holds for 0.5 s, every joint still where it belongs (no oscillation, no sag)
         mujoco.mj_step(scene, data, chunk)
-        now = StretchJointState.read(scene, data, PREFIX).as_dict()
+        now = stretch.read_joints(scene, data, PREFIX).as_dict()
         for key, value in expected.items():
             assert abs(now[key] - value) <= TOL[key], f"{key} drifted to {now[key]} (want {value})"
 
@@ -138,7 +138,7 @@ def test_lift_and_wrist_hold_a_payload_at_full_reach(scene: mujoco.MjModel) -> N
     grasp = scene.site(PREFIX + stretch.GRASP_SITE)
     data.xfrc_applied[grasp.bodyid[0], 2] = -5.0  # 0.5 kg in the hand
     mujoco.mj_step(scene, data, 1000)  # 2 s
-    now = StretchJointState.read(scene, data, PREFIX)
+    now = stretch.read_joints(scene, data, PREFIX)
     assert abs(now.lift - pose.lift) < 0.005
     assert abs(now.arm - pose.arm) < 0.005
     assert abs(now.wrist_pitch - pose.wrist_pitch) < 0.02
@@ -159,7 +159,7 @@ def test_joint_state_round_trips_and_unknown_commands_are_refused(scene: mujoco.
         base_x=0.3, lift=0.8, arm=0.3, wrist_yaw=0.5, wrist_pitch=-0.4, wrist_roll=1.0, gripper=0.1
     )
     set_joint_positions(scene, data, state, PREFIX)
-    read = StretchJointState.read(scene, data, PREFIX).as_dict()
+    read = stretch.read_joints(scene, data, PREFIX).as_dict()
     for key, value in state.as_dict().items():
         assert read[key] == pytest.approx(value, abs=1e-9)
     with pytest.raises(KeyError, match="head_pan"):
@@ -217,6 +217,6 @@ def test_two_robots_attach_into_a_scene_and_rest_without_contacts() -> None:
     mujoco.mj_step(model, data, 500)
     assert data.ncon == 0  # no self-contact, the base clears the floor
     for prefix in ("a/", "b/"):
-        now = StretchJointState.read(model, data, prefix).as_dict()
+        now = stretch.read_joints(model, data, prefix).as_dict()
         for key, value in START.as_dict().items():
             assert now[key] == pytest.approx(value, abs=1e-4)

@@ -1,4 +1,6 @@
-"""The simulated Stretch of ``sim`` as a ``Robot``, and its wrist iPhone as a ``Camera``.
+"""The simulated Stretch of ``sim`` as a ``Robot`` (``robot=sim``), and its wrist iPhone as a ``Camera``
+(``camera=sim``). The one robot_server module that imports the simulator, and only when the registry
+picks one of these types.
 
 Frames are rendered on request, so a sim frame is never stale; commands step the physics until the
 joints arrive (``StretchEnv.command``), which is the synchronous move the loop waits for.
@@ -10,12 +12,27 @@ import time
 
 import numpy as np
 
+from hardware.stretch import MoveResult, StretchJointState
 from sim.render import intrinsics
-from sim.robot_env import EVAL_STARTS, MoveResult, StretchEnv
+from sim.robot_env import EVAL_STARTS, StretchEnv
 from sim.stick import add_depth_faults
-from sim.stretch.model import StretchJointState
 
 from ..interfaces import CameraFrame, CameraLost
+from ..registry import RobotSetup
+
+
+def make_robot(cfg: dict) -> RobotSetup:
+    """``robot=sim``: the Stretch in the home of ``task`` (scene ``seed``), rendering ``rgb_size`` frames."""
+    env = StretchEnv(cfg["task"], seed=int(cfg.get("seed", 0)), rgb_size=tuple(cfg.get("rgb_size", (640, 480))))
+    robot = SimRobot(env)
+    return RobotSetup(robot, default_camera="sim", judge=robot.success)
+
+
+def make_camera(cfg: dict, setup: RobotSetup) -> SimCamera:
+    """``camera=sim``: the wrist iPhone of the simulated robot, depth corrupted by ``sim_depth_faults``."""
+    if not isinstance(setup.robot, SimRobot):
+        raise ValueError("camera=sim renders the simulated robot's scene: it needs robot=sim")
+    return SimCamera(setup.robot.env, depth_faults=cfg.get("sim_depth_faults"))
 
 
 class SimRobot:

@@ -13,21 +13,33 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from sim.robot_env import EVAL_STARTS, MoveResult, arrived
-from sim.stretch.model import GRIPPER_RANGE, StretchJointState
+from hardware.stretch import GRIPPER_RANGE, HOME, ArrivalTolerance, MoveResult, StretchJointState, arrived
 
 from ..interfaces import hardware_module
+from ..registry import RobotSetup
 
 WRIST_JOINTS = ("wrist_yaw", "wrist_pitch", "wrist_roll")
 GRIPPER_JOINT = "stretch_gripper"
-POSITION_TOL, ANGLE_TOL, STILL_TOL = 0.005, 0.03, 1e-3  # arrived: metres, radians; still: per status poll
+TOLERANCE = ArrivalTolerance(position_m=0.005, angle_rad=0.03, still=1e-3)  # still: per status poll
 
 
 @dataclass(frozen=True)
 class StretchBodyConfig:
-    home: StretchJointState = StretchJointState(base_x=0.0, lift=0.8, arm=0.05)  # operator-set per home
+    home: StretchJointState = HOME  # operator-set per home
     gripper_open_pct: float = 50.0  # stretch_gripper position at the SG3's fully-open finger angle
     poll_s: float = 0.02
+    # episode starts: (lateral m via the base, height m via the lift) offsets from ``home``
+    start_offsets: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+
+
+def make_robot(cfg: dict) -> RobotSetup:
+    """``robot=stretch``: the real robot with the ``stretch:`` section of the config."""
+    section = dict(cfg.get("stretch") or {})
+    home = StretchJointState(base_x=0.0, **dict(section.get("home") or {}))
+    offsets = tuple((float(a), float(b)) for a, b in section.get("start_offsets") or ((0.0, 0.0),))
+    config = StretchBodyConfig(home=home, gripper_open_pct=float(section.get("gripper_open_pct", 50.0)),
+                               start_offsets=offsets)  # fmt: skip
+    return RobotSetup(StretchBodyRobot(config), default_camera="record3d")
 
 
 class StretchBodyRobot:
@@ -98,7 +110,7 @@ class StretchBodyRobot:
         while True:
             time.sleep(self.config.poll_s)
             now = self.joints()
-            if all(arrived(name, value, getattr(now, name), getattr(previous, name), POSITION_TOL, ANGLE_TOL, STILL_TOL)
+            if all(arrived(name, value, getattr(now, name), getattr(previous, name), TOLERANCE)
                    for name, value in targets.items()):  # fmt: skip
                 return MoveResult(True, time.monotonic() - t0, now)
             if time.monotonic() - t0 > timeout:
@@ -121,9 +133,13 @@ class StretchBodyRobot:
         del targets["base_x"]  # homing never drives the base
         return self.command(targets, timeout)
 
+    @property
+    def num_starts(self) -> int:
+        return len(self.config.start_offsets)
+
     def start(self, i: int) -> None:
-        """Home pose offset by evaluation start i: lateral by driving the base, height by the lift."""
-        lateral, height = EVAL_STARTS[i % len(EVAL_STARTS)]
+        """Home pose offset by start i: lateral by driving the base, height by the lift."""
+        lateral, height = self.config.start_offsets[i % self.num_starts]
         h = self.config.home
         self.command({"base_x": h.base_x + lateral, "lift": h.lift + height, "arm": h.arm, "wrist_yaw": h.wrist_yaw,
                       "wrist_pitch": h.wrist_pitch, "wrist_roll": h.wrist_roll, "gripper": h.gripper},

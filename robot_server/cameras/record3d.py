@@ -18,6 +18,11 @@ from stick_data.image import to_landscape_intrinsics, to_landscape_plane, to_lan
 from ..interfaces import CameraFrame, CameraLost, hardware_module
 
 
+def make_camera(cfg: dict, setup: object) -> Record3DCamera:
+    """``camera=record3d``: the iPhone ``camera_device`` (index among the connected ones)."""
+    return Record3DCamera(int(cfg.get("camera_device", 0)))
+
+
 class Record3DCamera:
     """``Record3DStream`` with a frame event; ``read`` waits for a frame newer than the last one."""
 

@@ -11,6 +11,13 @@ from stick_data.r3d import R3DReader
 from ..interfaces import CameraFrame, CameraLost
 
 
+def make_camera(cfg: dict, setup: object) -> ReplayCamera:
+    """``camera=replay``: ``camera_file`` played once; its end is a lost camera."""
+    if not cfg.get("camera_file"):
+        raise ValueError("camera=replay needs camera_file=RECORDING.r3d")
+    return ReplayCamera(cfg["camera_file"])
+
+
 class ReplayCamera:
     def __init__(self, path: str | Path, loop: bool = False):
         self.reader = R3DReader(path)

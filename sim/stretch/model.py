@@ -1,5 +1,6 @@
 """MuJoCo model of the Hello Robot Stretch SE3 with the dex wrist, built from the URDF that
-``hello-robot-stretch-urdf`` installs (one source of truth: no converted model is committed).
+``hello-robot-stretch-urdf`` installs (one source of truth: no converted model is committed) and the
+description in :mod:`hardware.stretch` (joints, limits, gripper range).
 
 The iPhone camera sits on the wrist at the pose of :mod:`hardware.iphone_mount`, so what the simulated
 robot sees is what the simulated Stick records. See ``sim/stretch/README.md`` for the edits and gains.
@@ -9,43 +10,32 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from functools import lru_cache
-from importlib.resources import files
 from itertools import pairwise
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_centre
+from hardware.stretch import (
+    ARM_JOINTS,
+    BASE_X_RANGE,
+    COMMAND_JOINTS,
+    FINGER_JOINTS,
+    GRIPPER_CTRL_RANGE,
+    GRIPPER_RANGE,
+    StretchJointState,
+    command_values,
+)
+from hardware.stretch.urdf import urdf_path
 from sim.render import camera_to_world
-
-URDF_PACKAGE = "stretch_urdf"
-URDF_FILE = "SE3/stretch_description_SE3_eoa_wrist_dw3_tool_sg3.urdf"
 
 ROOT_BODY = "stretch_base"
 CAMERA = "iphone"
 
-BASE_X_RANGE = (-1.0, 1.1)  # formats.md section 6: the mobile base driving straight
-# The URDF gives the SG3 fingers a degenerate 0..0 limit. At 0 the rubber pads touch (0.4 mm gap); at
-# 0.3 rad they are ~11 cm apart and still inside the 16:9 iPhone view. Commands reach below 0 to squeeze.
-GRIPPER_RANGE = (0.0, 0.3)
-GRIPPER_CTRL_RANGE = (-0.1, 0.3)
-
-ARM_JOINTS = ("joint_arm_l3", "joint_arm_l2", "joint_arm_l1", "joint_arm_l0")
-FINGER_JOINTS = ("joint_gripper_finger_right", "joint_gripper_finger_left")
-# The 7 commands (actuator names, StretchJointState fields) and the joints behind each: ``arm`` is the sum
-# of the 4 telescoping segments, the fingers mirror each other.
-COMMAND_JOINTS: dict[str, tuple[str, ...]] = {
-    "base_x": ("joint_base_x",),
-    "lift": ("joint_lift",),
-    "arm": ARM_JOINTS,
-    "wrist_yaw": ("joint_wrist_yaw",),
-    "wrist_pitch": ("joint_wrist_pitch",),
-    "wrist_roll": ("joint_wrist_roll",),
-    "gripper": FINGER_JOINTS,
-}
+# The robot's description (joints, limits, gripper range, state) is ``hardware.stretch``; the model's
+# actuators carry its command names.
 ACTUATORS = tuple(COMMAND_JOINTS)
 JOINTS = tuple(joint for joints in COMMAND_JOINTS.values() for joint in joints)
 ARM_TENDON = "arm_extension"
@@ -116,11 +106,6 @@ SERVOS: dict[str, Servo] = {
     # ~30 N at the pads: enough to pull a drawer by its handle without the bar slipping out of the pads.
     "gripper": Servo(kp=75.0, speed=1.0, force=6.0, armature=0.005, damping=0.02),
 }
-
-
-def urdf_path() -> Path:
-    """Where the installed URDF lives (for the README, tests and the robot server's kinematics)."""
-    return Path(str(files(URDF_PACKAGE) / URDF_FILE))
 
 
 @lru_cache(maxsize=1)
@@ -307,46 +292,10 @@ def _fuse_static(spec: mujoco.MjSpec) -> None:
     spec.delete(keep)
 
 
-@dataclass(frozen=True)
-class StretchJointState:
-    """The robot's 7 commanded quantities (m, rad); ``arm`` is the total of the 4 telescoping segments
-    and ``gripper`` the right finger's angle (0 = pads touching, 0.3 = open)."""
-
-    base_x: float = 0.0
-    lift: float = 0.6
-    arm: float = 0.1
-    wrist_yaw: float = 0.0
-    wrist_pitch: float = 0.0
-    wrist_roll: float = 0.0
-    gripper: float = 0.3
-
-    @classmethod
-    def read(cls, model: mujoco.MjModel, data: mujoco.MjData, prefix: str = "") -> StretchJointState:
-        """Current joint positions of a robot whose names carry ``prefix`` (as given to ``attach_body``)."""
-
-        def q(joint: str) -> float:
-            return float(data.qpos[model.joint(prefix + joint).qposadr[0]])
-
-        return cls(
-            base_x=q("joint_base_x"),
-            lift=q("joint_lift"),
-            arm=sum(q(j) for j in ARM_JOINTS),
-            wrist_yaw=q("joint_wrist_yaw"),
-            wrist_pitch=q("joint_wrist_pitch"),
-            wrist_roll=q("joint_wrist_roll"),
-            gripper=q(FINGER_JOINTS[0]),
-        )
-
-    def as_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-
-def _values(state: StretchJointState | Mapping[str, float]) -> dict[str, float]:
-    values = state.as_dict() if isinstance(state, StretchJointState) else dict(state)
-    unknown = set(values) - set(ACTUATORS)
-    if unknown:
-        raise KeyError(f"unknown Stretch command(s) {sorted(unknown)}; expected a subset of {ACTUATORS}")
-    return values
+def read_joints(model: mujoco.MjModel, data: mujoco.MjData, prefix: str = "") -> StretchJointState:
+    """Current joint positions of a robot whose names carry ``prefix`` (as given to ``attach_body``)."""
+    q = {j: float(data.qpos[model.joint(prefix + j).qposadr[0]]) for joints in COMMAND_JOINTS.values() for j in joints}
+    return StretchJointState.from_joint_positions(q)
 
 
 def set_targets(
@@ -356,7 +305,7 @@ def set_targets(
 
     MuJoCo clamps each target to its actuator's ``ctrlrange`` (the joint limits).
     """
-    for name, value in _values(targets).items():
+    for name, value in command_values(targets).items():
         data.ctrl[model.actuator_ctrladr[model.actuator(prefix + name).id]] = value
 
 
@@ -364,7 +313,7 @@ def set_joint_positions(
     model: mujoco.MjModel, data: mujoco.MjData, state: StretchJointState | Mapping[str, float], prefix: str = ""
 ) -> None:
     """Place the robot at ``state`` at rest (targets equal, velocities zero), e.g. to reset an episode."""
-    values = _values(state)
+    values = command_values(state)
     for name, value in values.items():
         joints = COMMAND_JOINTS[name]
         share = value / len(joints) if name == "arm" else value
