@@ -27,3 +27,20 @@ def torch_save_atomic(path: str | os.PathLike, payload: object) -> Path:
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     return write_bytes_atomic(path, buffer.getvalue())
+
+
+def replace_folder(tmp: str | os.PathLike, final: str | os.PathLike) -> Path:
+    """Rename a finished temporary folder to its final name. An older folder there is moved aside
+    first and deleted after, so no moment shows a broken or half-written folder under ``final``."""
+    import shutil
+    import uuid
+
+    tmp, final = Path(tmp), Path(final)
+    old = None
+    if final.exists():
+        old = final.parent / f".{final.name}.old-{uuid.uuid4().hex[:8]}"
+        os.rename(final, old)
+    os.rename(tmp, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return final

@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from . import __version__, image, pose
 from . import trajectory as layout
+from .atomic import replace_folder
 from .progress import progress_bar
 from .r3d import FrameError, R3DError, R3DReader
 from .video import H264Writer, VideoSettings
@@ -221,7 +222,7 @@ def convert_recording(src: str | os.PathLike, options: ConvertOptions) -> Conver
         tmp.mkdir()
         try:
             result.frames, result.warnings = _build(src, tmp, options)
-            _move_into_place(tmp, final)
+            replace_folder(tmp, final)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         result.status = "converted"
@@ -232,18 +233,6 @@ def convert_recording(src: str | os.PathLike, options: ConvertOptions) -> Conver
     finally:
         result.seconds = time.perf_counter() - t0
     return result
-
-
-def _move_into_place(tmp: Path, final: Path) -> None:
-    """Rename the finished temporary folder to its final name; an older folder (partial, stale or
-    overwritten) is moved aside first and deleted after, so no moment shows a broken folder."""
-    old = None
-    if final.exists():
-        old = final.parent / f".{final.name}.old-{uuid.uuid4().hex[:8]}"
-        os.rename(final, old)
-    os.rename(tmp, final)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str]]:

@@ -16,8 +16,11 @@ import numpy as np
 
 P_PORTRAIT = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 P_LANDSCAPE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+# A camera optical frame (x right, y down, z forward: ROS, RealSense; stretch_ai's gripper camera
+# poses) into the same robot camera convention (x right, y forward, z up).
+P_OPTICAL = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
-_AXIS_CHANGE = {"portrait": P_PORTRAIT, "landscape": P_LANDSCAPE}
+_AXIS_CHANGE = {"portrait": P_PORTRAIT, "landscape": P_LANDSCAPE, "optical": P_OPTICAL}
 
 
 def axis_change_matrix(orientation: str) -> np.ndarray:
@@ -25,7 +28,7 @@ def axis_change_matrix(orientation: str) -> np.ndarray:
     try:
         return _AXIS_CHANGE[orientation].copy()
     except KeyError:
-        raise ValueError(f"orientation must be 'portrait' or 'landscape', got {orientation!r}") from None
+        raise ValueError(f"orientation must be one of {sorted(_AXIS_CHANGE)}, got {orientation!r}") from None
 
 
 # ---------------------------------------------------------------- quaternions and rotations
