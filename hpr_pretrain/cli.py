@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 from configs import config_dir
 
 from .config import PretrainConfig
+from .memory import MemoryBudgetExceeded
 from .train import run
 
 CONFIG_DIR = str(config_dir("pretrain"))
@@ -27,7 +29,11 @@ def main() -> None:
 
     @hydra.main(config_path=CONFIG_DIR, config_name="default", version_base=None)
     def _app(cfg) -> None:
-        summary = run(PretrainConfig.from_dict(OmegaConf.to_container(cfg, resolve=True)))
+        try:
+            summary = run(PretrainConfig.from_dict(OmegaConf.to_container(cfg, resolve=True)))
+        except MemoryBudgetExceeded as e:
+            print(f"hpr-pretrain: {e}", file=sys.stderr)
+            sys.exit(2)
         if int(os.environ.get("RANK", "0")) == 0:
             print(json.dumps(summary))
 

@@ -93,6 +93,7 @@ class PretrainConfig:
     threads: int = 0  # torch intra-op CPU threads per process (0: torch's default, one per core)
     resume: str | None = None  # a checkpoint path, "auto" (out_dir/last.pt when it exists), or None
     max_steps: int = 0  # stop after this many optimizer steps (0: run all epochs); for smoke runs and benchmarks
+    memory_check: bool = True  # estimate per-rank memory first and stop if the run cannot fit (hpr_pretrain.memory)
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)

@@ -27,7 +27,7 @@ from policy.preprocess import PreprocessConfig, preprocess_rgb
 from policy.train import rng_state, set_rng_state
 from stick_data.progress import progress_bar
 
-from . import checkpoint, data, dist
+from . import checkpoint, data, dist, memory
 from .augment import TwoViewAugment
 from .config import PretrainConfig
 from .knn import knn_accuracy
@@ -73,6 +73,8 @@ class Pretrainer:
         self.device = resolve_device(cfg.device)
         dist.init(self.device)
         self.rank, self.world = dist.rank(), dist.world()
+        if cfg.memory_check:  # before the caches are built: a run that cannot fit stops in seconds
+            memory.check(cfg, self.world, self.device)
         cfg.out_dir = str(dist.broadcast_object(cfg.out_dir))  # ranks resolve ${now:...} a moment apart
         Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
         self.main = self.rank == 0

@@ -17,6 +17,7 @@ amp: true             # bf16 autocast on CUDA
 threads: 0            # CPU intra-op threads per process (0: one per core; 1 is faster on a busy machine)
 resume: null          # null | auto (out_dir/last.pt if present) | a checkpoint path
 max_steps: 0          # > 0: stop after this many steps (smoke runs)
+memory_check: true    # estimate per-rank memory first; stop with what to lower when the run cannot fit
 
 data:
   roots: ???          # one or more dataset roots in the HoNY layout
