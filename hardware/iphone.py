@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .design import DEFAULT_DESIGN, phone_body_centre_in_camera
+from .phones import DEFAULT_PHONE, phone
+
 # iPhone main ("wide", 26 mm equivalent) camera: 4:3 sensor, 67 degrees across its long side
 # (ARKit reports fx ~ 1445 px at 1920x1440). The sensor's long side is the camera x axis.
 IPHONE_HFOV_DEG = 67.0
-IPHONE_SIZE = (0.1467, 0.0715, 0.0078)  # long side, short side, thickness (m), an iPhone 13/14
-IPHONE_LENS_INSET = 0.02  # lens centre from the phone's top and side edges (m)
+IPHONE_SIZE = tuple(v / 1000.0 for v in phone(DEFAULT_PHONE).size)  # long side, short side, thickness (m)
 
 
 def iphone_fovy(width: int, height: int, hfov_deg: float = IPHONE_HFOV_DEG) -> float:
@@ -32,7 +34,6 @@ def pinhole_intrinsics(width: int, height: int, fovy_deg: float) -> np.ndarray:
 
 
 def phone_body_centre() -> tuple[float, float, float]:
-    """Centre of the phone's body in its camera frame: ARKit x runs from the lens end along the long
-    side, y toward the lens side, and the body sits 1 mm behind the lens (+z)."""
-    length, width, thickness = IPHONE_SIZE
-    return (length / 2 - IPHONE_LENS_INSET, -(width / 2 - IPHONE_LENS_INSET), thickness / 2 + 1e-3)
+    """Centre of the default phone's body in its camera frame (m): ARKit x runs from the lens end along the
+    long side, y toward the lens side, and the body sits ``lens_standoff`` behind the lens (+z)."""
+    return tuple(v / 1000.0 for v in phone_body_centre_in_camera(phone(DEFAULT_PHONE), DEFAULT_DESIGN))

@@ -1,10 +1,12 @@
-"""Where the iPhone camera sits on the Stretch's wrist (formats.md section 6)."""
+"""Where the iPhone camera sits on the Stretch's wrist (formats.md section 6), from the mount's design."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+from .design import DEFAULT_DESIGN, MountDesign, camera_in_wrist, rpy_from_matrix
 
 
 @dataclass(frozen=True)
@@ -16,8 +18,21 @@ class IPhoneMount:
     """
 
     parent_link: str = "link_wrist_roll"
-    xyz: tuple[float, float, float] = (0.0, -0.09, 0.047)
-    rpy: tuple[float, float, float] = (3.14, 0.261799, 1.57)
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def from_transform(cls, t: np.ndarray, parent_link: str = "link_wrist_roll") -> IPhoneMount:
+        """The mount whose :meth:`transform` is ``t`` (4x4, metres)."""
+        xyz = tuple(round(float(v), 7) for v in t[:3, 3])
+        return cls(parent_link, xyz, tuple(round(v, 7) for v in rpy_from_matrix(t[:3, :3])))
+
+    @classmethod
+    def from_design(cls, design: MountDesign = DEFAULT_DESIGN) -> IPhoneMount:
+        """Where the printed robot clamp (``hardware.parts``) puts the phone's camera."""
+        t = camera_in_wrist(design)
+        t[:3, 3] /= 1000.0  # the design is in millimetres
+        return cls.from_transform(t)
 
     def rotation(self) -> np.ndarray:
         """3x3 rotation of the camera frame in the parent link frame (URDF convention Rz Ry Rx)."""
@@ -36,5 +51,6 @@ class IPhoneMount:
         return t
 
 
-# The mount of the original Dobb-E code; a later calibration may replace it.
-DOBBE_MOUNT = IPhoneMount()
+# The printed mount's camera pose: the original Dobb-E code's (0, -0.09, 0.047) m, rpy (pi, 15 deg, pi/2),
+# which that code rounded to (3.14, 0.261799, 1.57). `robot-server calibrate-mount` measures a real one.
+DOBBE_MOUNT = IPhoneMount.from_design()
