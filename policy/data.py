@@ -43,13 +43,13 @@ from torch.utils.data import Dataset
 
 from stick_data import pose
 from stick_data import trajectory as layout
+from stick_data.contract import ACTION_DIM
 from stick_data.image import MODEL_FRAME_SIZE
 from stick_data.trajectory import DEPTH_SHAPE, Trajectory, TrajectoryKey, find_trajectories
 from stick_data.video import iter_video
 
 from .preprocess import ArrayLike, mask_low_confidence, model_frames
 
-ACTION_DIM = 7
 STD_FLOOR = 1e-3  # 1 mm / 1 mrad per step: an axis that barely moves is not blown up into noise
 CACHE_VERSION = 1
 

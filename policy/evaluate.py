@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 from torch.utils.data import DataLoader
 
+from stick_data.contract import ACTION_AXES as AXES
+
 from .data import DataConfig, load_splits
 from .runtime import Policy, load
-
-AXES = ("x", "y", "z", "rx", "ry", "rz", "gripper")
 
 
 @dataclass
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     d = policy.config["data"]
     cfg = DataConfig(root=o.get("data.root", d["root"]), task=o.get("task", policy.config.get("task")), k=int(d["k"]),
                      val_fraction=float(d["val_fraction"]), seed=int(d["seed"]), cache_dir=d.get("cache_dir"),
-                     use_depth=policy.preprocess.use_depth, image_size=policy.preprocess.image_size)  # fmt: skip
+                     use_depth=policy.preprocess.use_depth, image_size=policy.preprocess.cache_size)  # fmt: skip
     _, val, _ = load_splits(cfg)
     if val is None or len(val) == 0:
         print("policy-eval: no validation samples (add <Env>_val folders or set data.val_fraction)", file=sys.stderr)

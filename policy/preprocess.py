@@ -1,7 +1,8 @@
 """The one preprocessing path from a 256x256 dataset frame (or any camera frame) to the policy input.
 
 Training, offline evaluation and the robot server all call these functions, so what the robot
-runs is what was trained. The image path is, in uint8:
+runs is what was trained. The image path is a named mode (``PreprocessConfig.mode``, saved in
+every checkpoint), looked up in ``FRAME_MODES``. ``"squash"``, ours, is, in uint8:
 
 1. any frame that is not 256x256 is squashed to it by ``stick_data.image.resize_to_model`` (what
    the converter did when it wrote the dataset video);
@@ -11,8 +12,13 @@ runs is what was trained. The image path is, in uint8:
 A square uint8 frame already at ``image_size`` is taken to be the output of step 2 (the dataset
 cache can store frames at the model size, see ``policy.data``), so caching step 2 changes nothing.
 
-The original Dobb-E trained on RandomResizedCrop 224-of-256 and evaluated on resize 256 + centre
-crop 224: two different views. Here eval is the full frame, and ``TrainAugment`` crops around the
+``"dobbe_original"`` is the original Dobb-E robot's path, which its checkpoints were run with:
+squash the camera frame to 256x256 with OpenCV's ``INTER_CUBIC``, then (its torchvision
+``Resize(256)`` of a 256x256 image being the identity) centre-crop ``image_size`` (224) and
+ImageNet normalization. Original checkpoints select it automatically (``policy.load``).
+
+The original Dobb-E trained on the full 256 frame resized to 224 and ran the robot on that centre
+crop: two different views. Ours uses the full frame for both, and ``TrainAugment`` crops around the
 full frame (scale near 1) of the same step-2 image, so with its randomness switched off it *is*
 the eval view (tested).
 
@@ -26,19 +32,19 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import cv2
 import kornia.augmentation as K
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from stick_data.contract import DEPTH_FEATURES, DEPTH_GRID, DEPTH_POOL, DEPTH_SHAPE
 from stick_data.image import MODEL_FRAME_SIZE, resize_to_model
-from stick_data.trajectory import DEPTH_SHAPE
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-DEPTH_POOL = 4  # 192x256 -> 48x64
-DEPTH_GRID = 4  # 4x4 patches of 12x16 -> 16 values
-DEPTH_FEATURES = DEPTH_GRID * DEPTH_GRID
+SQUASH = "squash"
+DOBBE_ORIGINAL = "dobbe_original"
 
 ArrayLike = np.ndarray | torch.Tensor
 
@@ -51,13 +57,24 @@ class PreprocessConfig:
     use_depth: bool = True
     mean: tuple[float, float, float] = IMAGENET_MEAN
     std: tuple[float, float, float] = IMAGENET_STD
+    mode: str = SQUASH  # a key of FRAME_MODES
+
+    def __post_init__(self) -> None:
+        if self.mode not in FRAME_MODES:
+            raise ValueError(f"unknown preprocessing mode {self.mode!r}; expected one of {sorted(FRAME_MODES)}")
+
+    @property
+    def cache_size(self) -> int:
+        """The dataset frame side a cache may hold for this mode without changing its output."""
+        return self.image_size if self.mode == SQUASH else MODEL_FRAME_SIZE
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> PreprocessConfig:
-        return cls(int(d["image_size"]), bool(d["use_depth"]), tuple(d["mean"]), tuple(d["std"]))
+        # Checkpoints written before modes were recorded all used the squash path.
+        return cls(int(d["image_size"]), bool(d["use_depth"]), tuple(d["mean"]), tuple(d["std"]), d.get("mode", SQUASH))
 
 
 # ---------------------------------------------------------------- RGB
@@ -74,20 +91,35 @@ def _as_uint8_batch(rgb: ArrayLike) -> np.ndarray | torch.Tensor:
     return rgb
 
 
-def model_frames(rgb: ArrayLike, image_size: int) -> torch.Tensor:
-    """Steps 1-2 of the module docstring: uint8 ``(B, S, S, 3)`` at the model size.
+def _squash_frame(frame: np.ndarray, image_size: int) -> np.ndarray:
+    return resize_to_model(resize_to_model(frame, MODEL_FRAME_SIZE), image_size)
 
-    Frames already ``S x S`` pass through; others are resized on the CPU with
-    ``stick_data.image.resize_to_model``, first to 256 (the dataset frame), then to ``S``. A tensor
-    comes back on its device.
+
+def _dobbe_original_frame(frame: np.ndarray, image_size: int) -> np.ndarray:
+    # cv2 returns a copy for an equal size, so a 256x256 dataset frame is used as it is.
+    square = cv2.resize(frame, (MODEL_FRAME_SIZE, MODEL_FRAME_SIZE), interpolation=cv2.INTER_CUBIC)
+    top = int(round((MODEL_FRAME_SIZE - image_size) / 2.0))  # torchvision CenterCrop's offset
+    return square[top : top + image_size, top : top + image_size]
+
+
+# mode -> (one uint8 HxWx3 frame, image_size) -> uint8 (image_size, image_size, 3)
+FRAME_MODES = {SQUASH: _squash_frame, DOBBE_ORIGINAL: _dobbe_original_frame}
+
+
+def model_frames(rgb: ArrayLike, image_size: int, mode: str = SQUASH) -> torch.Tensor:
+    """The mode's uint8 ``(B, S, S, 3)`` frames at the model size (the squash steps 1-2 above).
+
+    In squash mode, frames already ``S x S`` pass through; other frames (and every frame in other
+    modes) are resized on the CPU by the mode's function. A tensor comes back on its device.
     """
     rgb = _as_uint8_batch(rgb)
-    if tuple(rgb.shape[1:3]) == (image_size, image_size):
+    if mode == SQUASH and tuple(rgb.shape[1:3]) == (image_size, image_size):
         return torch.as_tensor(rgb)
     frames = rgb.cpu().numpy() if isinstance(rgb, torch.Tensor) else rgb
+    resize = FRAME_MODES[mode]
     out = np.empty((len(frames), image_size, image_size, 3), np.uint8)
     for j, frame in enumerate(frames):
-        out[j] = resize_to_model(resize_to_model(np.ascontiguousarray(frame), MODEL_FRAME_SIZE), image_size)
+        out[j] = resize(np.ascontiguousarray(frame), image_size)
     return torch.from_numpy(out).to(rgb.device if isinstance(rgb, torch.Tensor) else "cpu")
 
 
@@ -105,7 +137,7 @@ def normalize_channels(x: torch.Tensor, cfg: PreprocessConfig) -> torch.Tensor:
 
 def preprocess_rgb(rgb: ArrayLike, cfg: PreprocessConfig = PreprocessConfig()) -> torch.Tensor:
     """Eval / robot view: uint8 RGB ``(H, W, 3)`` or ``(B, H, W, 3)``, any size -> float32 ``(B, 3, S, S)``."""
-    return normalize_channels(to_unit_float(model_frames(rgb, cfg.image_size)), cfg)
+    return normalize_channels(to_unit_float(model_frames(rgb, cfg.image_size, cfg.mode)), cfg)
 
 
 # ---------------------------------------------------------------- depth
@@ -148,7 +180,7 @@ def preprocess_depth(depth: ArrayLike) -> torch.Tensor:
 # ---------------------------------------------------------------- training augmentation
 
 
-@dataclass(frozen=True)
+@dataclass
 class AugmentConfig:
     """Per-sample training augmentation; the paper's jitter 0.4, grayscale 0.15, blur 0.15; no flip
     (actions are not mirror-symmetric). Crop scale/ratio stay near the full frame so the mean view
@@ -180,9 +212,10 @@ class TrainAugment(torch.nn.Module):
     stream is reproducible and the global RNG is left untouched.
     """
 
-    def __init__(self, cfg: PreprocessConfig = PreprocessConfig(), aug: AugmentConfig = AugmentConfig(),
+    def __init__(self, cfg: PreprocessConfig = PreprocessConfig(), aug: AugmentConfig | None = None,
                  seed: int | None = None):  # fmt: skip
         super().__init__()
+        aug = aug if aug is not None else AugmentConfig()
         self.cfg = cfg
         s = cfg.image_size
         sigma = tuple(v * s / 224 for v in aug.blur_sigma)

@@ -21,9 +21,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stick_data.contract import DEPTH_FEATURES
+
 from . import checkpoint
 from .data import ActionStats
-from .models import VINN, BCPolicy, build_encoder
+from .kinds import PolicyKind, kind_for
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
 
 BACKENDS = ("torch", "onnx", "auto")  # auto: onnx where it applies and is installed, else torch
@@ -34,14 +36,9 @@ ONNX_OPSET = 17
 ONNX_TOLERANCE = 1e-4
 
 
-def build_model(method: str, model_cfg: dict) -> torch.nn.Module:
-    """The network a config names, untrained (weights come from a checkpoint or training)."""
-    encoder = build_encoder(model_cfg["encoder"])
-    if method == "bc":
-        return BCPolicy(encoder, use_depth=bool(model_cfg["use_depth"]))
-    if method == "vinn":
-        return VINN(encoder, k=int(model_cfg.get("vinn_k", 5)))
-    raise ValueError(f"unknown method {method!r} (bc or vinn)")
+def build_model(method: str | dict, model_cfg: dict) -> torch.nn.Module:
+    """The network a policy kind (its name or its config) builds for ``model_cfg``, untrained."""
+    return kind_for(method).build(model_cfg)
 
 
 @dataclass
@@ -49,7 +46,7 @@ class Policy:
     """Acts on one observation: ``act(rgb uint8 HxWx3 RGB, depth float32 HxW metres) -> (7,)``
     ``[dx, dy, dz, rx, ry, rz, gripper]`` in metres, axis-angle radians and 0..1 (de-normalized)."""
 
-    method: str
+    kind: PolicyKind
     model: torch.nn.Module | OnnxModel
     stats: ActionStats
     preprocess: PreprocessConfig
@@ -59,6 +56,10 @@ class Policy:
     device: torch.device
     backend: str = "torch"  # "onnx": ``model`` is an ``OnnxModel``
 
+    @property
+    def method(self) -> str:
+        return self.kind.name
+
     @torch.inference_mode()
     def act(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
         return self.act_batch(rgb[None], None if depth is None else depth[None])[0]
@@ -66,15 +67,12 @@ class Policy:
     @torch.inference_mode()
     def act_batch(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
         image = preprocess_rgb(rgb, self.preprocess).to(self.device)
-        if self.method == "bc" and self.preprocess.use_depth:
+        d16 = None
+        if self.preprocess.use_depth:
             if depth is None:
                 raise ValueError("this policy uses depth: pass the depth frame")
             d16 = preprocess_depth(depth).to(self.device)
-            normalized = self.model(image, d16)
-        elif self.method == "bc":
-            normalized = self.model(image)
-        else:
-            normalized = self.model.predict(self.model.encoder(image))
+        normalized = self.kind.act(self.model, image, d16)
         return self.stats.denormalize(normalized.float().cpu().numpy())
 
     def gripper_closed(self, action: np.ndarray) -> bool:
@@ -95,17 +93,16 @@ class OnnxModel:
         self.session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
         self.inputs = [i.name for i in self.session.get_inputs()]
 
-    def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
-        feed = {
-            name: t.detach().cpu().float().contiguous().numpy() for name, t in zip(self.inputs, tensors, strict=True)
-        }
+    def __call__(self, *tensors: torch.Tensor | None) -> torch.Tensor:
+        given = [t for t in tensors if t is not None]  # an RGB-only graph has no depth input
+        feed = {name: t.detach().cpu().float().contiguous().numpy() for name, t in zip(self.inputs, given, strict=True)}
         return torch.from_numpy(self.session.run(None, feed)[0])
 
 
 def export_onnx(model: torch.nn.Module, image_size: int, use_depth: bool, out: str | os.PathLike) -> Path:
     """Export a BC network (batch dimension dynamic) to ``out``, atomically (a temporary file renamed into place)."""
     out = Path(out)
-    args = (torch.zeros(1, 3, image_size, image_size),) + ((torch.zeros(1, 16),) if use_depth else ())
+    args = (torch.zeros(1, 3, image_size, image_size),) + ((torch.zeros(1, DEPTH_FEATURES),) if use_depth else ())
     names = ["image", "depth16"][: len(args)]
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
     os.close(fd)
@@ -159,28 +156,33 @@ def _onnx_installed() -> bool:
     return all(importlib.util.find_spec(m) is not None for m in ("onnx", "onnxruntime"))
 
 
+def kind_of(payload: dict) -> PolicyKind:
+    """The checkpoint's kind with its settings (``config["method"]``); older checkpoints name the kind only."""
+    method = payload["config"].get("method")
+    return kind_for(method if isinstance(method, dict) else payload["method"])
+
+
 def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: str = "torch") -> Policy:
-    """A ``Policy`` from a checkpoint; ``backend="onnx"`` runs a BC network with ONNX Runtime on the CPU,
-    ``backend="auto"`` does so whenever the policy is BC, runs on the CPU and onnx/onnxruntime are installed."""
+    """A ``Policy`` from a checkpoint of ours or an original Dobb-E one (``checkpoint.read`` tells them apart).
+
+    ``backend="onnx"`` runs the kind's exported graph with ONNX Runtime on the CPU; ``backend="auto"`` does
+    so whenever the kind has one, the device is the CPU and onnx/onnxruntime are installed."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     payload = checkpoint.read(path, map_location=device)
+    kind = kind_of(payload)
+    model = kind.restore(payload["config"]["model"], payload, str(path)).to(device).eval()
+    exported = kind.export_module(model)
     if backend == "auto":
         cpu = torch.device(device).type == "cpu"
-        backend = "onnx" if payload["method"] == "bc" and cpu and _onnx_installed() else "torch"
-    model = build_model(payload["method"], payload["config"]["model"])
-    try:
-        model.load_state_dict(payload["model"])
-    except RuntimeError as e:
-        raise ValueError(f"{path}: weights do not fit the configured model ({e})") from None
-    model.to(device).eval()
+        backend = "onnx" if exported is not None and cpu and _onnx_installed() else "torch"
     pre = PreprocessConfig.from_dict(payload["preprocess"])
     if backend == "onnx":
-        if payload["method"] != "bc":
-            raise ValueError(f"{path}: the onnx backend runs BC policies, not {payload['method']!r}")
-        model, device = _onnx_model(Path(path), model, pre), "cpu"
+        if exported is None:
+            raise ValueError(f"{path}: the onnx backend needs an exported graph; policy kind {kind.name!r} has none")
+        model, device = _onnx_model(Path(path), exported, pre), "cpu"
     return Policy(
-        method=payload["method"],
+        kind=kind,
         model=model,
         stats=ActionStats.from_dict(payload["stats"]),
         preprocess=pre,

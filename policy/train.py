@@ -3,7 +3,9 @@
     policy-train --config-name cpu data.root=data/ out_dir=runs/drawer
     policy-train --config-name paper data.root=data/ task=Drawer_Opening model.encoder_weights=hpr.pt
 
-Hydra app (configs in ``configs/finetune/``); the resolved config is saved in ``out_dir/.hydra``.
+Hydra app: the schema and its defaults are ``policy.config`` (ConfigStore), the presets
+``configs/finetune/``; the policy kind is ``method=NAME`` (``policy.kinds``), which owns the loss
+and the fitting. The resolved config is saved in ``out_dir/.hydra``.
 Writes ``out_dir/best.pt`` (lowest validation loss) and ``out_dir/last.pt`` (the final epoch,
 truly: the original saved a stale "final"), each loadable with ``policy.load``. Augmentation is
 per sample on the batch; validation uses the evaluation preprocessing the robot uses.
@@ -16,20 +18,22 @@ import math
 import random
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from stick_data.contract import ACTION_DIM
 from stick_data.progress import progress_bar
 
 from . import checkpoint
+from .config import register_configs
 from .data import ActionStats, DataConfig, StickDataset, load_splits
+from .kinds import PolicyKind, kind_for
 from .models.loading import load_encoder_weights
 from .preprocess import AugmentConfig, PreprocessConfig, TrainAugment, preprocess_depth, preprocess_rgb
-from .runtime import build_model
 
 CODE_VERSION = "0.1.0"
 
@@ -53,36 +57,6 @@ def axis_change_of(dataset: StickDataset) -> str:
     if len(found) != 1:
         raise ValueError(f"training data mixes axis conventions {sorted(found)}: convert with one orientation")
     return found.pop()
-
-
-def _batches(loader: DataLoader, device: torch.device):
-    for batch in loader:
-        yield {k: v.to(device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
-
-
-def _inputs(batch: dict, pre: PreprocessConfig, augment: TrainAugment | None):
-    image = augment(batch["rgb"]) if augment is not None else preprocess_rgb(batch["rgb"], pre)
-    depth = preprocess_depth(batch["depth"]) if pre.use_depth else None
-    return image, depth
-
-
-def _forward(model, image, depth):
-    return model(image, depth) if depth is not None else model(image)
-
-
-@torch.no_grad()
-def evaluate_loss(model, loader: DataLoader, pre: PreprocessConfig, device: torch.device) -> tuple[float, float]:
-    """(validation MSE on normalized actions, MSE of always predicting the training mean)."""
-    model.eval()
-    total, baseline, n = 0.0, 0.0, 0
-    for batch in _batches(loader, device):
-        image, depth = _inputs(batch, pre, None)
-        pred = _forward(model, image, depth).float()
-        target = batch["action"].float()
-        total += torch.sum((pred - target) ** 2).item() / 7
-        baseline += torch.sum(target**2).item() / 7  # normalized actions: the mean is 0
-        n += len(target)
-    return total / max(n, 1), baseline / max(n, 1)
 
 
 def _schedule(optimizer, warmup_steps: int, total_steps: int):
@@ -109,123 +83,148 @@ def set_rng_state(state: dict) -> None:
     np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
 
 
-def _payload(cfg: dict, method: str, model, stats: ActionStats, pre: PreprocessConfig, axis: str, **extra) -> dict:
-    return {
-        "method": method,
-        "model": model.state_dict(),
-        "stats": stats.to_dict(),
-        "preprocess": asdict(pre),
-        "config": cfg,
-        "axis_change": axis,
-        "gripper_threshold": float(cfg["gripper_threshold"]),
-        "code_version": CODE_VERSION,
-        **extra,
-    }
+@dataclass
+class TrainContext:
+    """What a policy kind's ``fit`` works with: the data, the network and how checkpoints are written."""
+
+    cfg: dict
+    kind: PolicyKind
+    model: torch.nn.Module
+    train_ds: StickDataset
+    val_ds: StickDataset | None
+    stats: ActionStats
+    pre: PreprocessConfig
+    axis: str
+    device: torch.device
+    out: Path
+    t_start: float
+
+    def loader(self, dataset: StickDataset, shuffle: bool, drop_last: bool = False) -> DataLoader:
+        tcfg = self.cfg["train"]
+        return DataLoader(dataset, batch_size=int(tcfg["batch_size"]), num_workers=int(tcfg["num_workers"]),
+                          pin_memory=self.device.type == "cuda", shuffle=shuffle, drop_last=drop_last)  # fmt: skip
+
+    def batches(self, loader: DataLoader):
+        for batch in loader:
+            yield {k: v.to(self.device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
+
+    def inputs(self, batch: dict, augment: TrainAugment | None):
+        image = augment(batch["rgb"]) if augment is not None else preprocess_rgb(batch["rgb"], self.pre)
+        depth = preprocess_depth(batch["depth"]) if self.pre.use_depth else None
+        return image, depth
+
+    def save(self, name: str, **extra) -> Path:
+        """``out/name``: the shared fields, the kind's own payload and ``extra`` (epoch, optimizer, ...)."""
+        return checkpoint.save(self.out / name, {
+            "method": self.kind.name,
+            **self.kind.payload(self.model),
+            "stats": self.stats.to_dict(),
+            "preprocess": self.pre.to_dict(),
+            "config": self.cfg,
+            "axis_change": self.axis,
+            "gripper_threshold": float(self.cfg["gripper_threshold"]),
+            "code_version": CODE_VERSION,
+            **extra,
+        })  # fmt: skip
+
+    def summarize(self, **fields) -> dict:
+        summary = {"out_dir": str(self.out), **fields, "seconds": time.perf_counter() - self.t_start}
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=1))
+        return summary
+
+    @torch.no_grad()
+    def evaluate_loss(self, loader: DataLoader) -> tuple[float, float]:
+        """(validation MSE on normalized actions, MSE of always predicting the training mean)."""
+        self.model.eval()
+        total, baseline, n = 0.0, 0.0, 0
+        for batch in self.batches(loader):
+            image, depth = self.inputs(batch, None)
+            pred = self.kind.act(self.model, image, depth).float()
+            target = batch["action"].float()
+            total += torch.sum((pred - target) ** 2).item() / ACTION_DIM
+            baseline += torch.sum(target**2).item() / ACTION_DIM  # normalized actions: the mean is 0
+            n += len(target)
+        return total / max(n, 1), baseline / max(n, 1)
+
+    def descend(self, kind) -> dict:
+        """Gradient descent on ``kind.loss`` (Adam, warmup + cosine), validating and checkpointing each epoch."""
+        cfg, tcfg, model, device = self.cfg, self.cfg["train"], self.model, self.device
+        bs = int(tcfg["batch_size"])
+        val_loader = self.loader(self.val_ds, shuffle=False) if self.val_ds is not None and len(self.val_ds) else None
+        settings = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.get("augment", {}).items()}
+        augment = TrainAugment(self.pre, AugmentConfig(**settings)).to(device)
+        train_loader = self.loader(self.train_ds, shuffle=True, drop_last=len(self.train_ds) > bs)
+        epochs = int(tcfg["epochs"])
+        optimizer = torch.optim.Adam(model.parameters(), lr=float(tcfg["lr"]), weight_decay=float(tcfg["weight_decay"]))
+        steps = epochs * max(1, len(train_loader))
+        scheduler = _schedule(optimizer, int(tcfg["warmup_epochs"]) * max(1, len(train_loader)), steps)
+        use_amp = bool(tcfg["amp"]) and device.type == "cuda"
+        scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
+        start_epoch, best, history = 0, float("inf"), []
+        if tcfg.get("resume"):
+            state = checkpoint.read(tcfg["resume"], map_location=device)
+            model.load_state_dict(state["model"])
+            optimizer.load_state_dict(state["optimizer"])
+            scheduler.load_state_dict(state["scheduler"])
+            start_epoch, best, history = state["epoch"] + 1, state["best_val_loss"], state["history"]
+            set_rng_state(state["rng"])
+
+        baseline = None
+        for epoch in range(start_epoch, epochs):
+            model.train()
+            losses = []
+            bar = progress_bar(self.batches(train_loader), total=len(train_loader), desc=f"epoch {epoch + 1}/{epochs}",
+                               unit="batch", file=sys.stderr, leave=False, disable=None)  # fmt: skip  (None: off without a TTY)
+            for batch in bar:
+                image, depth = self.inputs(batch, augment)
+                with torch.autocast(device.type, enabled=use_amp):
+                    loss = kind.loss(model, image, depth, batch["action"])
+                optimizer.zero_grad(set_to_none=True)
+                scaler.scale(loss).backward()
+                scaler.step(optimizer)
+                scaler.update()
+                scheduler.step()
+                losses.append(loss.item())
+                bar.set_postfix(loss=f"{losses[-1]:.4f}")
+            val, baseline = self.evaluate_loss(val_loader) if val_loader else (float("nan"), None)
+            history.append({"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_loss": val})
+            print(f"epoch {epoch + 1}/{epochs}: train {np.mean(losses):.4f}  val {val:.4f}"
+                  + (f"  (predict-the-mean {baseline:.4f})" if baseline is not None else ""), file=sys.stderr)  # fmt: skip
+            extra = dict(epoch=epoch, val_loss=val, best_val_loss=min(best, val), history=history,
+                         optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=rng_state())  # fmt: skip
+            if val_loader is None or val < best:
+                best = val
+                self.save("best.pt", **extra)
+            self.save("last.pt", **extra)
+        return self.summarize(epochs=epochs, train_samples=len(self.train_ds),
+                              val_samples=len(self.val_ds) if self.val_ds is not None else 0, best_val_loss=best,
+                              predict_the_mean_val_loss=baseline, axis_change=self.axis, history=history)  # fmt: skip
 
 
 def run(cfg: dict) -> dict:
-    """Train (or fit) from a plain-dict config; returns a summary. The Hydra entry point wraps it."""
+    """Train (or fit) from a plain-dict config (``FinetuneConfig``'s fields); returns a summary. The Hydra
+    entry point wraps it."""
     t_start = time.perf_counter()
     out = Path(cfg["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
     tcfg, mcfg = cfg["train"], cfg["model"]
+    kind = kind_for(cfg["method"])
     seed_everything(int(tcfg["seed"]))
     device = resolve_device(tcfg["device"])
     d = cfg["data"]
+    use_depth = kind.uses_depth(mcfg)
+    pre = PreprocessConfig(image_size=int(cfg["preprocess"]["image_size"]), use_depth=use_depth)
     train_ds, val_ds, stats = load_splits(DataConfig(root=d["root"], task=cfg.get("task"), k=int(d["k"]),
                                                      val_fraction=float(d["val_fraction"]), seed=int(d["seed"]),
-                                                     cache_dir=d.get("cache_dir"), use_depth=bool(mcfg["use_depth"]),
-                                                     image_size=int(cfg["preprocess"]["image_size"])))  # fmt: skip
+                                                     cache_dir=d.get("cache_dir"), use_depth=use_depth,
+                                                     image_size=pre.cache_size))  # fmt: skip
     axis = axis_change_of(train_ds)
-    pre = PreprocessConfig(image_size=int(cfg["preprocess"]["image_size"]), use_depth=bool(mcfg["use_depth"]))
-    model = build_model(cfg["method"], mcfg).to(device)
+    model = kind.build(mcfg).to(device)
     if mcfg.get("encoder_weights"):
         print(load_encoder_weights(model.encoder, mcfg["encoder_weights"]), file=sys.stderr)
-    bs = int(tcfg["batch_size"])
-    loader_kw = dict(batch_size=bs, num_workers=int(tcfg["num_workers"]), pin_memory=device.type == "cuda")
-    val_loader = DataLoader(val_ds, shuffle=False, **loader_kw) if val_ds is not None and len(val_ds) else None
-
     model.set_action_stats(stats.mean, stats.std)  # the original layout keeps them in the weights too
-    if cfg["method"] == "vinn":
-        return _fit_vinn(cfg, model, train_ds, stats, pre, axis, device, loader_kw, out, t_start)
-
-    augment = TrainAugment(pre, AugmentConfig(**cfg.get("augment", {}))).to(device)
-    train_loader = DataLoader(train_ds, shuffle=True, drop_last=len(train_ds) > bs, **loader_kw)
-    epochs = int(tcfg["epochs"])
-    optimizer = torch.optim.Adam(model.parameters(), lr=float(tcfg["lr"]), weight_decay=float(tcfg["weight_decay"]))
-    steps = epochs * max(1, len(train_loader))
-    scheduler = _schedule(optimizer, int(tcfg["warmup_epochs"]) * max(1, len(train_loader)), steps)
-    use_amp = bool(tcfg["amp"]) and device.type == "cuda"
-    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
-    start_epoch, best, history = 0, float("inf"), []
-    if tcfg.get("resume"):
-        state = checkpoint.read(tcfg["resume"], map_location=device)
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        start_epoch, best, history = state["epoch"] + 1, state["best_val_loss"], state["history"]
-        set_rng_state(state["rng"])
-
-    baseline = None
-    for epoch in range(start_epoch, epochs):
-        model.train()
-        losses = []
-        bar = progress_bar(
-            _batches(train_loader, device),
-            total=len(train_loader),
-            desc=f"epoch {epoch + 1}/{epochs}",
-            unit="batch",
-            file=sys.stderr,
-            leave=False,
-            disable=None,
-        )  # fmt: skip  (None: off when not a TTY)
-        for batch in bar:
-            image, depth = _inputs(batch, pre, augment)
-            with torch.autocast(device.type, enabled=use_amp):
-                loss = torch.nn.functional.mse_loss(_forward(model, image, depth).float(), batch["action"].float())
-            optimizer.zero_grad(set_to_none=True)
-            scaler.scale(loss).backward()
-            scaler.step(optimizer)
-            scaler.update()
-            scheduler.step()
-            losses.append(loss.item())
-            bar.set_postfix(loss=f"{losses[-1]:.4f}")
-        val, baseline = evaluate_loss(model, val_loader, pre, device) if val_loader else (float("nan"), None)
-        history.append({"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_loss": val})
-        print(f"epoch {epoch + 1}/{epochs}: train {np.mean(losses):.4f}  val {val:.4f}"
-              + (f"  (predict-the-mean {baseline:.4f})" if baseline is not None else ""), file=sys.stderr)  # fmt: skip
-        extra = dict(epoch=epoch, val_loss=val, best_val_loss=min(best, val), history=history,
-                     optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
-                     rng=rng_state())  # fmt: skip
-        if val_loader is None or val < best:
-            best = val
-            checkpoint.save(out / "best.pt", _payload(cfg, "bc", model, stats, pre, axis, **extra))
-        checkpoint.save(out / "last.pt", _payload(cfg, "bc", model, stats, pre, axis, **extra))
-    summary = {"out_dir": str(out), "epochs": epochs, "train_samples": len(train_ds),
-               "val_samples": len(val_ds) if val_ds is not None else 0, "best_val_loss": best,
-               "predict_the_mean_val_loss": baseline, "seconds": time.perf_counter() - t_start,
-               "axis_change": axis, "history": history}  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    return summary
-
-
-def _fit_vinn(cfg, model, train_ds, stats, pre, axis, device, loader_kw, out, t_start) -> dict:
-    """VINN: embed every training frame with the (frozen) encoder, keep the bank."""
-    model.eval()
-    embeddings, actions = [], []
-    with torch.no_grad():
-        for batch in progress_bar(_batches(DataLoader(train_ds, shuffle=False, **loader_kw), device), desc="vinn bank",
-                          unit="batch", file=sys.stderr, leave=False):  # fmt: skip
-            image, _ = _inputs(batch, pre, None)
-            embeddings.append(model.encoder(image))
-            actions.append(batch["action"].float())
-    model.fit(torch.cat(embeddings), torch.cat(actions))
-    payload = _payload(cfg, "vinn", model, stats, pre, axis, epoch=0, val_loss=float("nan"))
-    checkpoint.save(out / "best.pt", payload)
-    checkpoint.save(out / "last.pt", payload)
-    summary = {"out_dir": str(out), "method": "vinn", "bank": len(train_ds), "seconds": time.perf_counter() - t_start}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    return summary
+    ctx = TrainContext(cfg, kind, model, train_ds, val_ds, stats, pre, axis, device, out, t_start)
+    return kind.fit(ctx)
 
 
 def main() -> None:
@@ -235,6 +234,8 @@ def main() -> None:
     from configs import config_dir as stage_configs
 
     config_dir = str(stage_configs("finetune"))
+
+    register_configs()
 
     @hydra.main(config_path=config_dir, config_name="cpu", version_base=None)
     def _app(cfg) -> None:

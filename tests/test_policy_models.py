@@ -7,7 +7,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 from torch import nn
 
 from policy.models import (
@@ -17,7 +16,6 @@ from policy.models import (
     ResNetEncoder,
     SmallCNN,
     build_encoder,
-    load_dobbe_policy,
     load_encoder_weights,
     resnet18,
     resnet34,
@@ -283,47 +281,7 @@ def test_bad_files_raise_value_error_naming_the_file(tmp_path, r18_encoder):
             load_encoder_weights(ResNetEncoder("resnet18"), tmp_path / "garbage.pt", trust=trust)
 
 
-# ---------------------------------------------------------------- original Dobb-E policy checkpoints
-
-
-def _original_checkpoint(policy: BCPolicy, cfg: object) -> dict:
-    optimizer = torch.optim.Adam(policy.parameters(), lr=3e-5)
-    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=50)
-    return {"cfg": cfg, "epoch": 49, "model": policy.state_dict(), "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(), "loss_fn": nn.MSELoss()}  # fmt: skip
-
-
-@pytest.mark.parametrize(("arch", "use_depth"), [("resnet18", True), ("resnet34", False)])
-def test_original_policy_checkpoint_loads_to_identical_outputs(tmp_path, images, arch, use_depth):
-    torch.manual_seed(2)
-    original = BCPolicy(randomized(ResNetEncoder(arch)), use_depth=use_depth).eval()
-    original.set_action_stats(torch.randn(7) * 0.01, torch.rand(7) * 0.05 + 0.01)
-    cfg = OmegaConf.create({"model": {"encoder": arch}, "batch_size": 256})
-    path = tmp_path / "dobbe.pt"
-    torch.save(_original_checkpoint(original, cfg), path)
-
-    with pytest.raises(ValueError, match="pickles Python objects .*trust=True") as err:
-        load_dobbe_policy(path)
-    assert "dobbe.pt" in str(err.value)
-    loaded = load_dobbe_policy(path, trust=True)
-    assert isinstance(loaded.encoder, ResNetEncoder) and loaded.encoder.arch == arch
-    assert loaded.use_depth is use_depth and not loaded.training
-    depth = torch.rand(2, 16)
-    with torch.no_grad():
-        assert torch.equal(loaded(images, depth), original(images, depth))
-    assert torch.equal(loaded.act_mean, original.act_mean) and torch.equal(loaded.act_std, original.act_std)
-
-
-def test_policy_checkpoint_with_wrong_layout_is_rejected(tmp_path):
-    policy = BCPolicy(ResNetEncoder("resnet18"))
-    sd = policy.state_dict()
-    del sd["act_std"]
-    torch.save({"epoch": 1, "model": sd}, tmp_path / "partial.pt")
-    with pytest.raises(ValueError, match="act_std"):
-        load_dobbe_policy(tmp_path / "partial.pt")
-    torch.save({"model": SmallCNN().state_dict()}, tmp_path / "other.pt")
-    with pytest.raises(ValueError, match="not a Dobb-E policy"):
-        load_dobbe_policy(tmp_path / "other.pt")
+# Original Dobb-E policy checkpoints: tests/test_policy_original.py (the original's own file layout).
 
 
 # ---------------------------------------------------------------- VINN

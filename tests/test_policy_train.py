@@ -61,6 +61,8 @@ def test_training_learns_well_below_predicting_the_mean(trained):
     assert (out / "best.pt").is_file() and (out / "last.pt").is_file()
     last = checkpoint.read(out / "last.pt")
     assert last["epoch"] == 7 and last["axis_change"] == "landscape"  # truly the last epoch
+    assert last["preprocess"]["mode"] == "squash" and last["method"] == "bc"  # every checkpoint names its view
+    assert last["config"]["method"] == {"name": "bc"}
 
 
 def test_checkpoint_reloads_to_identical_actions(trained, dataset):
@@ -87,9 +89,10 @@ def test_resume_continues_from_the_last_epoch(trained, dataset, tmp_path):
 
 
 def test_vinn_fits_and_acts(dataset, tmp_path):
-    summary = train.run(config(dataset, tmp_path, method="vinn", **{"train.epochs": 1}))
+    summary = train.run(config(dataset, tmp_path, method="vinn", **{"train.epochs": 1, "method.k": 3}))
     assert summary["bank"] > 400
     p = policy.load(tmp_path / "best.pt")
+    assert p.method == "vinn" and p.model.k == 3 and not p.preprocess.use_depth
     rgb = np.zeros((256, 256, 3), np.uint8)
     a = p.act(rgb, np.ones((192, 256), np.float32))
     assert a.shape == (7,) and np.isfinite(a).all()

@@ -12,12 +12,13 @@ from typing import Any
 import torch
 from torch import nn
 
+from stick_data.contract import ACTION_DIM, DEPTH_FEATURES
+
 from .resnet import RESNET_LAYERS, ResNetEncoder
 from .small_cnn import SmallCNN
 
 __all__ = ["ACTION_DIM", "ENCODERS", "ActionNormalized", "BCPolicy", "build_encoder"]
 
-ACTION_DIM = 7  # [dx, dy, dz, rx, ry, rz, gripper]
 ENCODERS = (*RESNET_LAYERS, "small_cnn")
 
 
@@ -64,9 +65,12 @@ class BCPolicy(ActionNormalized):
 
     ``depth16`` is the (B, depth_features) median-pooled depth from ``policy.preprocess``; it is tiled
     (``[d0..d15, d0..d15, ...]``) to the image feature width so depth and image carry equal weight in ``fc1``.
+    Without depth ``fc1`` takes the features alone, unless ``duplicate_features``: the original Dobb-E built
+    a 1024-wide ``fc1`` whatever the depth setting and fed an RGB-only policy ``cat([features, features])``.
     """
 
-    def __init__(self, encoder: nn.Module, use_depth: bool = True, depth_features: int = 16) -> None:
+    def __init__(self, encoder: nn.Module, use_depth: bool = True, depth_features: int = DEPTH_FEATURES,
+                 duplicate_features: bool = False) -> None:  # fmt: skip
         super().__init__()
         feat = int(encoder.out_dim)
         if use_depth and feat % depth_features:
@@ -74,7 +78,8 @@ class BCPolicy(ActionNormalized):
         self.encoder = encoder
         self.use_depth = use_depth
         self.depth_features = depth_features
-        self.fc1 = nn.Linear(2 * feat if use_depth else feat, 512)
+        self.duplicate_features = duplicate_features and not use_depth
+        self.fc1 = nn.Linear(2 * feat if use_depth or duplicate_features else feat, 512)
         self.relu = nn.ReLU(inplace=True)
         self.fc2 = nn.Linear(512, ACTION_DIM)
 
@@ -90,4 +95,6 @@ class BCPolicy(ActionNormalized):
             if depth16.shape != (x.shape[0], self.depth_features):
                 raise ValueError(f"depth16 must be (B={x.shape[0]}, {self.depth_features}), got {tuple(depth16.shape)}")
             x = torch.cat([x, depth16.to(x.dtype).repeat(1, x.shape[1] // self.depth_features)], dim=1)
+        elif self.duplicate_features:
+            x = torch.cat([x, x], dim=1)
         return self.fc2(self.relu(self.fc1(x)))

@@ -21,9 +21,12 @@ from torch import nn
 from .bc import BCPolicy
 from .resnet import RESNET_LAYERS, ResNetEncoder
 
-__all__ = ["LoadReport", "load_encoder_weights", "load_dobbe_policy", "read_checkpoint"]
+__all__ = ["LoadReport", "dobbe_payload", "is_dobbe_checkpoint", "load_dobbe_policy", "load_encoder_weights",
+           "read_checkpoint"]  # fmt: skip
 
 _PREFIXES = ("module.", "_orig_mod.", "encoder.", "model.")
+DOBBE_GRIPPER_THRESHOLD = 0.5  # the original file records none: half open, our default
+DOBBE_K = 8  # frames per action the original trained on (formats.md section 3)
 _SHOWN = 8  # key names listed per category in messages; the report fields hold all of them
 
 Source = str | PathLike[str] | Mapping[str, Any]
@@ -62,9 +65,10 @@ class LoadReport:
 def read_checkpoint(path: str | PathLike[str], trust: bool = False) -> Any:
     """``torch.load`` on CPU, refusing pickled Python objects unless ``trust=True``.
 
-    Original Dobb-E checkpoints pickle their Hydra/OmegaConf ``cfg`` (plus optimizer, scheduler and loss
-    objects), which ``weights_only=True`` will not unpickle. Unpickling arbitrary objects can run arbitrary
-    code, so it is opt-in: pass ``trust=True`` only for files from a source you trust.
+    Original Dobb-E policy checkpoints load without ``trust``: the original saves its ``cfg`` through
+    ``OmegaConf.to_container`` (a plain dict) beside state dicts, all tensors and plain types. A file that
+    pickles objects (an OmegaConf ``DictConfig``, a loss module) is refused with the class it names; unpickling
+    arbitrary objects can run arbitrary code, so ``trust=True`` is for files from a source you trust.
     """
     try:
         return torch.load(path, map_location="cpu", weights_only=not trust)
@@ -164,25 +168,69 @@ def _resnet_arch(keys: list[str], source: str) -> str:
     raise ValueError(f"{source}: encoder blocks per layer {blocks} match none of {dict(RESNET_LAYERS)}")
 
 
-def load_dobbe_policy(path: str | PathLike[str], trust: bool = False) -> BCPolicy:
+def is_dobbe_checkpoint(obj: Any) -> bool:
+    """The original's file layout: ``{"cfg", "epoch", "model", "optimizer", "scheduler", "loss_fn"}``."""
+    return isinstance(obj, Mapping) and "format" not in obj and isinstance(obj.get("model"), Mapping) and "cfg" in obj
+
+
+def _dobbe_use_depth(cfg: Any, source: str) -> bool:
+    """The original's own ``cfg["use_depth"]``: its ``fc1`` is 1024 wide either way, so the weights cannot tell."""
+    value = cfg.get("use_depth") if isinstance(cfg, Mapping) else None
+    if not isinstance(value, bool):
+        raise ValueError(f"{source}: the checkpoint's cfg has no boolean use_depth ({value!r}), and an original "
+                         "Dobb-E policy's weights look the same with and without depth: pass use_depth=True/False")  # fmt: skip
+    return value
+
+
+def load_dobbe_policy(path: str | PathLike[str], trust: bool = False, use_depth: bool | None = None) -> BCPolicy:
     """An original Dobb-E policy checkpoint (``{"cfg", "epoch", "model", ...}``) as a ``BCPolicy`` in eval mode.
 
-    ResNet18/34 is inferred from the encoder's block counts, depth use from ``fc1``'s input width (1024 with
-    depth, 512 without). ``trust=True`` is usually needed because the original pickles an OmegaConf ``cfg``:
-    see ``read_checkpoint``. Loading is strict: any missing or unexpected key raises ValueError.
+    ResNet18/34 is inferred from the encoder's block counts; depth use is the checkpoint's ``cfg["use_depth"]``
+    (``use_depth`` overrides it; neither: ValueError, never a guess). Without depth the policy feeds ``fc1``
+    ``cat([features, features])`` as the original does. The original's file loads with ``weights_only``
+    (``trust=False``); see ``read_checkpoint``. Loading is strict: any missing or unexpected key raises ValueError.
     """
-    source = str(path)
-    raw = _state_dict_of(read_checkpoint(path, trust), source)
+    policy, _ = _dobbe_policy(read_checkpoint(path, trust), str(path), use_depth)
+    return policy
+
+
+def _dobbe_policy(obj: Any, source: str, use_depth: bool | None) -> tuple[BCPolicy, str]:
+    raw = _state_dict_of(obj, source)
     sd = {_strip(k, ("module.", "_orig_mod."))[0]: v for k, v in raw.items()}
     if "encoder.model.conv1.weight" not in sd or "fc1.weight" not in sd:
         raise ValueError(f"{source}: not a Dobb-E policy state dict (keys look like {list(sd)[:3]})")
-    encoder = ResNetEncoder(_resnet_arch(list(sd), source))
+    if use_depth is None:
+        use_depth = _dobbe_use_depth(obj.get("cfg") if isinstance(obj, Mapping) else None, source)
+    arch = _resnet_arch(list(sd), source)
+    encoder = ResNetEncoder(arch)
     width = sd["fc1.weight"].shape[1]
-    if width not in (encoder.out_dim, 2 * encoder.out_dim):
-        raise ValueError(f"{source}: fc1 takes {width} inputs; expected {encoder.out_dim} or {2 * encoder.out_dim}")
-    policy = BCPolicy(encoder, use_depth=width == 2 * encoder.out_dim)
+    if width != 2 * encoder.out_dim:
+        raise ValueError(f"{source}: fc1 takes {width} inputs; the original Dobb-E policy's takes {2 * encoder.out_dim}")
+    policy = BCPolicy(encoder, use_depth=use_depth, duplicate_features=not use_depth)
     try:
         policy.load_state_dict(sd, strict=True)
     except RuntimeError as e:
-        raise ValueError(f"{source}: does not match the Dobb-E policy layout: {e}") from e
-    return policy.eval()
+        detail = " ".join(str(e).split())  # torch's message spans lines; errors here are one line
+        raise ValueError(f"{source}: does not match the Dobb-E policy layout: {detail}") from e
+    return policy.eval(), arch
+
+
+def dobbe_payload(obj: Mapping[str, Any], source: str) -> dict:
+    """An original Dobb-E checkpoint as a ``policy.checkpoint`` payload: BC, the original robot's preprocessing
+    (``dobbe_original``: cubic squash to 256, centre crop 224), the portrait axis change its robot used, and
+    its action statistics from the ``act_mean``/``act_std`` buffers."""
+    from ..preprocess import DOBBE_ORIGINAL, PreprocessConfig
+
+    policy, arch = _dobbe_policy(obj, source, None)
+    model_cfg = {"encoder": arch, "use_depth": policy.use_depth, "duplicate_features": policy.duplicate_features}
+    return {
+        "method": "bc",
+        "model": policy.state_dict(),
+        "stats": {"mean": policy.act_mean.tolist(), "std": policy.act_std.tolist()},
+        "preprocess": PreprocessConfig(image_size=224, use_depth=policy.use_depth, mode=DOBBE_ORIGINAL).to_dict(),
+        "config": {"method": {"name": "bc"}, "model": model_cfg, "dobbe_cfg": dict(obj["cfg"]),
+                   "data": {"root": None, "k": DOBBE_K, "val_fraction": 0.1, "seed": 0, "cache_dir": None}},
+        "axis_change": "portrait",
+        "gripper_threshold": DOBBE_GRIPPER_THRESHOLD,
+        "epoch": obj.get("epoch"),
+    }

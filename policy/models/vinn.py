@@ -8,7 +8,9 @@ from typing import Any
 import torch
 from torch import nn
 
-from .bc import ACTION_DIM, ActionNormalized
+from stick_data.contract import ACTION_DIM
+
+from .bc import ActionNormalized
 
 __all__ = ["VINN"]
 
