@@ -52,6 +52,14 @@ def translation_mm(ta: np.ndarray, tb: np.ndarray) -> float:
     return float(np.linalg.norm(ta[:3, 3] - tb[:3, 3]) * 1000.0)
 
 
+def mean_pose(poses: np.ndarray) -> np.ndarray:
+    """The average of nearby 4x4 poses: mean translation, and the rotation nearest the mean of the matrices
+    (the chordal L2 mean), which is what averaging a still phone's jittering odometry needs."""
+    u, _, vt = np.linalg.svd(poses[:, :3, :3].mean(axis=0))
+    r = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    return pose.make_transform(r, poses[:, :3, 3].mean(axis=0))
+
+
 def motion_pairs(wrist: np.ndarray, camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) for every pair of stations that rotates at least ``MIN_ROTATION_DEG``."""
     if len(wrist) != len(camera):

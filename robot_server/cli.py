@@ -1,5 +1,6 @@
 """``robot-server``: ``run`` (the control loop, Hydra: ``configs/robot/default.yaml``), ``serve-policy``
-(remote inference on a GPU computer) and ``urdf`` (the Stretch-with-iPhone URDF the IK uses)."""
+(remote inference on a GPU computer), ``urdf`` (the Stretch-with-iPhone URDF the IK uses) and
+``calibrate-mount`` (measure the phone's pose on the wrist, ``robot_server.calibrate_mount``)."""
 
 from __future__ import annotations
 
@@ -82,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
                        "link at the mount pose (hardware.DOBBE_MOUNT).")  # fmt: skip
     u.add_argument("--out", type=Path, required=True, help="URDF file to write")
     u.set_defaults(handler=run_urdf)
+    from .calibrate_mount import add_parser as add_calibrate_mount
+
+    add_calibrate_mount(sub)
     args = p.parse_args(argv)
     return int(args.handler(args) or 0)
 

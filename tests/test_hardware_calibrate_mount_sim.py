@@ -1,0 +1,94 @@
+"""`robot-server calibrate-mount` on the simulated Stretch: a phone knocked a few mm and degrees off its mount,
+seen through ARKit-like odometry errors, is found within 2 mm and 0.5 deg; one-axis motion is refused."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yourdfpy
+
+from hardware import DOBBE_MOUNT, IPhoneMount
+from hardware.calibration import DegenerateMotion, angle_deg, translation_mm
+from hardware.stretch.urdf import CAMERA_JOINT
+from robot_server import calibrate_mount as cm
+from robot_server.cli import main
+from robot_server.registry import make_robot
+from stick_data import pose
+
+
+@pytest.fixture(scope="module")
+def sim_setup():
+    setup = make_robot({"robot": "sim", "task": "drawer_open", "seed": 0, "rgb_size": (64, 48)})
+    yield setup
+    setup.robot.close()
+
+
+def test_the_mount_hook_moves_the_simulated_camera_in_its_own_frame(sim_setup):
+    env = sim_setup.robot.env
+    before = pose.invert_transform(env.wrist_pose()) @ env.camera_pose()
+    assert translation_mm(before, DOBBE_MOUNT.transform()) < 1e-6  # the simulator places the phone at DOBBE_MOUNT
+    error = cm.mount_error(4.0, 2.0, seed=7)
+    assert translation_mm(error, np.eye(4)) == pytest.approx(4.0) and angle_deg(
+        error[:3, :3], np.eye(3)
+    ) == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_perturbed_mount_is_recovered_within_2mm_and_half_a_degree(seed):
+    setup = make_robot({"robot": "sim", "task": "drawer_open", "seed": seed, "rgb_size": (64, 48)})
+    env = setup.robot.env
+    error = cm.mount_error(6.0, 3.0, seed=seed)
+    cm.perturb_sim_mount(env, error)
+    start = env.joints()
+    cal = cm.calibrate(setup.robot, cm.SimPoses(env, seed=seed), cm.kinematic_wrist_pose())
+    true = DOBBE_MOUNT.transform() @ error
+    assert translation_mm(pose.invert_transform(env.wrist_pose()) @ env.camera_pose(), true) < 1e-6
+    assert translation_mm(cal.result.mount, true) < 2.0
+    assert angle_deg(cal.result.mount[:3, :3], true[:3, :3]) < 0.5
+    # what it reports: the distance from nominal is the injected error, and the residual is the odometry noise
+    report = cal.report()
+    assert report["from_nominal"]["translation_mm"] == pytest.approx(6.0, abs=2.0)
+    assert report["from_nominal"]["rotation_deg"] == pytest.approx(3.0, abs=0.5)
+    assert 0.2 < report["residual"]["translation_mm"] < 3.0
+    assert report["stations"]["used"] == len(cm.STATIONS)
+    # and the wrist is back where it started
+    end = env.joints()
+    for name in ("wrist_yaw", "wrist_pitch", "wrist_roll"):
+        assert getattr(end, name) == pytest.approx(getattr(start, name), abs=0.02)
+    setup.robot.close()
+
+
+def test_rotations_about_one_wrist_axis_only_are_refused(sim_setup):
+    env = sim_setup.robot.env
+    roll_only = [(0.0, 0.0, r) for r in (-0.6, -0.3, 0.0, 0.3, 0.6)]
+    with pytest.raises(DegenerateMotion, match="all rotations are about one axis"):
+        cm.calibrate(sim_setup.robot, cm.SimPoses(env), cm.kinematic_wrist_pose(), offsets=roll_only, frames=3)
+
+
+def test_stations_stay_inside_the_wrist_limits():
+    from hardware.stretch import HOME, WristLimits
+
+    limits = WristLimits()
+    for target in cm.station_targets(HOME):
+        for name, value in target.items():
+            lo, hi = limits.of(name)
+            assert lo + cm.LIMIT_MARGIN - 1e-12 <= value <= hi - cm.LIMIT_MARGIN + 1e-12
+
+
+def test_command_writes_the_calibrated_mount_and_urdf(tmp_path, capsys):
+    out = tmp_path / "cal"
+    rc = main(["calibrate-mount", "--out", str(out), "--sim-mount-error", "5", "2", "--settle", "0", "--seed", "3"])
+    assert rc == 0
+    report = json.loads((out / "mount.json").read_text())
+    true = DOBBE_MOUNT.transform() @ cm.mount_error(5.0, 2.0, seed=3)
+    written = IPhoneMount(report["mount"]["parent_link"], tuple(report["mount"]["xyz"]), tuple(report["mount"]["rpy"]))
+    assert translation_mm(written.transform(), true) < 2.0
+    assert angle_deg(written.rotation(), true[:3, :3]) < 0.5
+    urdf = yourdfpy.URDF.load(str(out / "stretch_iphone.urdf"), build_scene_graph=False, load_meshes=False)
+    joint = urdf.joint_map[CAMERA_JOINT]
+    assert joint.parent == "link_wrist_roll"
+    np.testing.assert_allclose(joint.origin, written.transform(), atol=1e-6)
+    stdout = capsys.readouterr().out
+    assert "calibrated mount: xyz" in stdout and "from the nominal mount" in stdout
