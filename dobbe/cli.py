@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 from .demo import DemoOptions, parse_size
@@ -16,7 +17,7 @@ RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results.md"
 def _options(args: argparse.Namespace) -> DemoOptions:
     return DemoOptions(task=args.task, demos=args.demos, seed=args.seed, epochs=args.epochs, starts=args.starts,
                        size=args.size, shadows=not args.no_shadows, encoder_weights=args.encoder_weights,
-                       eval_seeds=tuple(args.eval_seeds))  # fmt: skip
+                       eval_seeds=tuple(args.eval_seeds or [args.seed]))  # fmt: skip
 
 
 def _common(p: argparse.ArgumentParser, out: str) -> None:
@@ -24,7 +25,8 @@ def _common(p: argparse.ArgumentParser, out: str) -> None:
     p.add_argument("--task", default="drawer_open", help="simulated task (see `sim-stick tasks`)")
     p.add_argument("--demos", type=int, default=24, help="training demonstrations (default 24)")
     p.add_argument("--seed", type=int, default=0, help="scene seed of the demonstrations")
-    p.add_argument("--eval-seeds", type=int, nargs="+", default=[0], help="scene seeds to evaluate on (default 0)")
+    p.add_argument("--eval-seeds", type=int, nargs="+", default=None,
+                   help="scene seeds to evaluate on (default: the demonstrations' --seed)")  # fmt: skip
     p.add_argument("--epochs", type=int, default=None, help="override the cpu config's epochs")
     p.add_argument("--starts", type=int, default=10, help="evaluation starts per seed (default 10)")
     p.add_argument("--size", default="640x480", help="camera RGB size (default 640x480)")
@@ -33,8 +35,10 @@ def _common(p: argparse.ArgumentParser, out: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .claims import CLAIMS
     from .demo import __doc__ as demo_doc
     from .experiments import ABLATIONS
+    from .trials import HARDER_CELL
 
     p = argparse.ArgumentParser(prog="dobbe", description="The Dobb-E loop on the simulated home.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -45,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("checkpoint", type=Path)
     e.add_argument("--task", default="drawer_open")
     e.add_argument("--starts", type=int, default=10)
-    e.add_argument("--seeds", type=int, nargs="+", default=[0], help="scene seeds (default 0)")
+    e.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="scene seeds (default: the scene the checkpoint's demonstrations were recorded in, else 0)")  # fmt: skip
     e.add_argument("--out", type=Path, default=None, help="episode logs and report folder (default: none)")
     e.add_argument("--size", default="640x480")
     e.add_argument("--backend", default="auto", choices=("auto", "torch", "onnx"))
@@ -63,6 +68,21 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("name", choices=sorted(ABLATIONS))
     _common(a, "runs/ablate")
     a.add_argument("--results", type=Path, default=RESULTS)
+    _conditions_args(a)
+    c = sub.add_parser("claims", help="the paper's claims as pairs of variants on the harder evaluation, with intervals")
+    _common(c, "runs/ablate")
+    _conditions_args(c, default=HARDER_CELL)
+    c.add_argument("--only", nargs="+", default=None, metavar="CLAIM", help="a subset of: " + ", ".join(c.name for c in CLAIMS))
+    c.add_argument("--results", type=Path, default=RESULTS)
+    h = sub.add_parser("honysim", help="a HoNY-sim corpus (many scenes x every task, never the evaluation home) "
+                       "and an HPR encoder pretrained on it")  # fmt: skip
+    h.add_argument("--out", type=Path, default=Path("runs/honysim"))
+    h.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4], help="scene seeds (never 0; default 1-4)")
+    h.add_argument("--tasks", nargs="+", default=None, help="task families (default: all)")
+    h.add_argument("--demos", type=int, default=6, help="demonstrations per task and scene (default 6)")
+    h.add_argument("--pretrain-epochs", type=int, default=2)
+    h.add_argument("--size", default="640x480")
+    h.add_argument("--no-shadows", action="store_true")
     args = p.parse_args(argv)
 
     if args.command == "demo":
@@ -72,6 +92,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "eval":
         return _eval(args)
+    if args.command == "honysim":
+        from sim import tasks
+
+        from .honysim import run as honysim
+
+        honysim(args.out, args.tasks or tasks.names(), args.seeds, args.demos, args.pretrain_epochs, args.size,
+                not args.no_shadows)  # fmt: skip
+        return 0
+    if args.command == "claims":
+        return _claims(args)
     from .experiments import ablate, append_results, rows_table, suite
 
     if args.command == "suite":
@@ -82,16 +112,73 @@ def main(argv: list[str] | None = None) -> int:
         append_results(args.results, "Task suite (dobbe suite)", body)
     else:
         opts = _options(args)
-        rows = ablate(args.name, args.out, opts)
+        evaluation = _evaluation(args)
+        t0 = time.perf_counter()
+        rows = ablate(args.name, args.out, opts, evaluation)
         body = f"{ABLATIONS[args.name]} on `{opts.task}`.\n\n" + rows_table(rows)
+        if evaluation.cells:
+            body += f"\n\n{_cells_note(evaluation)} Wall time {time.perf_counter() - t0:.0f} s."
         on_task = "" if opts.task == DemoOptions.task else f" ({opts.task})"  # one section per ablation and task
-        append_results(args.results, f"Ablation: {args.name}{on_task}", body)
+        on_cells = f" on {', '.join(evaluation.cells)}" if evaluation.cells else ""
+        append_results(args.results, f"Ablation: {args.name}{on_task}{on_cells}", body)
     print(body)
     print(json.dumps(rows))
     return 0
 
 
+def _conditions_args(p: argparse.ArgumentParser, default: str | None = None) -> None:
+    p.add_argument("--conditions", default=default, metavar="CELL[,CELL...]",
+                   help="evaluate every variant on these 'another day' cells (sim.conditions) with intervals"
+                        + (f" (default {default})" if default else " instead of the 10 nominal starts"))  # fmt: skip
+    p.add_argument("--episodes", type=int, default=None, help="episodes per cell (default 50)")
+    p.add_argument("--workers", type=int, default=0, help="parallel episode processes (default: one per core)")
+
+
+def _evaluation(args: argparse.Namespace):
+    from sim import conditions
+
+    from .experiments import Evaluation
+    from .trials import EPISODES
+
+    cells = tuple(c.label for c in conditions.parse(args.conditions)) if args.conditions else ()
+    return Evaluation(cells, args.episodes or EPISODES, args.workers)
+
+
+def _cells_note(evaluation) -> str:
+    from .trials import describe
+
+    cells = "; ".join(f"`{c}`: {describe(c)}" for c in evaluation.cells)
+    return (f"{evaluation.episodes} episodes per cell ({cells}); each cell k/n = rate [95 % Wilson interval]; "
+            "beside a variant, `>`/`<` when its interval separates from the first row's, `~` when not told apart.")
+
+
+def _claims(args: argparse.Namespace) -> int:
+    from .claims import claims_table, lacks, run
+    from .experiments import append_results, rows_table
+
+    opts, evaluation = _options(args), _evaluation(args)
+    t0 = time.perf_counter()
+    rows, verdicts = run(args.out, opts, evaluation, args.only, args.encoder_weights)
+    seconds = time.perf_counter() - t0
+    body = (f"On `{opts.task}`, scene {opts.seed}, {opts.demos} demonstrations unless the variant says otherwise. "
+            f"{_cells_note(evaluation)}\n\n" + claims_table(verdicts) + "\n\nThe variants:\n\n"
+            + rows_table(list(rows.values())))  # fmt: skip
+    notes = lacks(verdicts)
+    if notes:
+        body += "\n\nWhere a claim is not reproduced, what the simulator lacks:\n\n" + "\n".join(notes)
+    body += f"\n\nWall time {seconds:.0f} s for what this run trained and evaluated (reused parts not counted)."
+    append_results(args.results, "The paper's claims, measured (dobbe claims)", body)
+    print(body)
+    print(json.dumps({"claims": verdicts, "variants": rows, "wall_seconds": round(seconds, 1)}))
+    return 0
+
+
 def _eval(args: argparse.Namespace) -> int:
+    if args.seeds is None:
+        from policy.provenance import recorded_scene
+
+        recorded = recorded_scene(args.checkpoint, args.task)
+        args.seeds = [0 if recorded is None else recorded]
     if args.conditions is not None:
         return _eval_conditions(args)
     from .evaluation import evaluate, table

@@ -6,13 +6,19 @@ simulated Stretch from the 10 evaluation starts."""
 from __future__ import annotations
 
 import datetime
+import json
 import os
 import platform
-from dataclasses import replace
+import sys
+from dataclasses import dataclass, replace
 from pathlib import Path
+
+from stick_data.atomic import write_bytes_atomic
 
 from .demo import DemoOptions, Stages, build_dataset, encoder_overrides, record_demos, train_policy
 from .evaluation import evaluate
+from .intervals import Rate, compare
+from .trials import EPISODES, evaluate_conditions, rates
 
 ABLATIONS = {
     "depth": "RGB-D vs RGB only",
@@ -23,19 +29,59 @@ ABLATIONS = {
 }
 
 
+@dataclass(frozen=True)
+class Evaluation:
+    """How variants are evaluated: the 10 nominal starts (``cells`` empty, the old protocol), or ``episodes``
+    episodes per "another day" cell (``sim.conditions``) with intervals."""
+
+    cells: tuple[str, ...] = ()
+    episodes: int = EPISODES
+    workers: int = 0
+
+
 def _variant(out: Path, dataset: Path, opts: DemoOptions, name: str, overrides: list[str], stages: Stages,
-             depth_faults: str | None = None) -> dict:  # fmt: skip
-    trained = train_policy(dataset, out / name / "policy", overrides, stages)
+             depth_faults: str | None = None, evaluation: Evaluation = Evaluation()) -> dict:  # fmt: skip
+    policy_dir = out / name / "policy"
+    trained = _train_once(dataset, policy_dir, overrides, stages)
     demos = len({p.parent for p in dataset.rglob("labels.json") if not p.parent.parent.name.endswith("_val")})
-    episodes = evaluate(out / name / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts,
+    row = {"variant": name, "demos": demos, "train_seconds": round(trained.get("seconds", 0.0), 1)}
+    if evaluation.cells:
+        return {**row, "cells": _cells(policy_dir / "best.pt", opts, evaluation, out / name / "conditions")}
+    episodes = evaluate(policy_dir / "best.pt", opts.task, opts.eval_seeds, opts.starts,
                         out / name / "robot", rgb_size=opts.rgb_size, depth_faults=depth_faults)  # fmt: skip
-    return {"variant": name, "demos": demos, "successes": sum(e.result.success for e in episodes), "starts": len(episodes),
-            "train_seconds": round(trained.get("seconds", 0.0), 1),
+    return {**row, "successes": sum(e.result.success for e in episodes), "starts": len(episodes),
             "end_reasons": [e.result.end_reason for e in episodes]}  # fmt: skip
 
 
-def ablate(name: str, base: Path, opts: DemoOptions) -> list[dict]:
-    """Recordings and datasets live in ``base`` and are shared by every ablation; variants in ``base/name``."""
+TRAINED = "trained.json"  # beside best.pt: what it was trained from, so a rerun reuses it
+
+
+def _train_once(dataset: Path, policy_dir: Path, overrides: list[str], stages: Stages) -> dict:
+    """Train, or reuse the policy in ``policy_dir`` when it was trained from the same dataset and overrides."""
+    recipe = {"dataset": str(dataset.resolve()), "overrides": list(overrides),
+              "dataset_mtime": max((f.stat().st_mtime for f in dataset.rglob("labels.json")), default=0.0)}  # fmt: skip
+    marker = policy_dir / TRAINED
+    if marker.is_file() and (policy_dir / "best.pt").is_file():
+        done = json.loads(marker.read_text())
+        if done.get("recipe") == recipe:
+            print(f"== {policy_dir}: trained already with these settings; reused", file=sys.stderr)
+            return done["summary"]
+    trained = train_policy(dataset, policy_dir, overrides, stages)
+    summary = {"seconds": trained.get("seconds", 0.0), "best_val_loss": trained.get("best_val_loss")}
+    write_bytes_atomic(marker, json.dumps({"recipe": recipe, "summary": summary}).encode())
+    return summary
+
+
+def _cells(checkpoint: Path, opts: DemoOptions, evaluation: Evaluation, out: Path) -> dict[str, dict]:
+    results = evaluate_conditions(checkpoint, opts.task, list(evaluation.cells), seed=opts.seed,
+                                  episodes=evaluation.episodes, out=out, rgb_size=opts.rgb_size,
+                                  workers=evaluation.workers)  # fmt: skip
+    return {cell: r.as_dict() for cell, r in rates(results).items()}
+
+
+def ablate(name: str, base: Path, opts: DemoOptions, evaluation: Evaluation = Evaluation()) -> list[dict]:
+    """Recordings and datasets live in ``base`` and are shared by every ablation; variants in ``base/name``.
+    With ``evaluation.cells``, every variant is evaluated on those conditions with intervals."""
     if name not in ABLATIONS:
         raise ValueError(f"unknown ablation {name!r}; one of {sorted(ABLATIONS)}")
     stages = Stages()
@@ -46,24 +92,27 @@ def ablate(name: str, base: Path, opts: DemoOptions) -> list[dict]:
     rows = []
     if name == "depth":
         for label, use in (("rgb-d", "true"), ("rgb only", "false")):
-            rows.append(_variant(out, dataset, opts, label, [*epochs, f"model.use_depth={use}"], stages))
+            rows.append(_variant(out, dataset, opts, label, [*epochs, f"model.use_depth={use}"], stages, evaluation=evaluation))
     elif name == "demos":
         for n in (6, 12, opts.demos):
             data = build_dataset(base, files, opts, stages, demos=n)
-            row = _variant(out, data, opts, f"{n} demos", epochs, stages)
+            row = _variant(out, data, opts, f"{n} demos", epochs, stages, evaluation=evaluation)
             rows.append(row)
     elif name == "vinn":
         for method in ("bc", "vinn"):
-            rows.append(_variant(out, dataset, opts, method, [*epochs, f"method={method}"], stages))
+            rows.append(_variant(out, dataset, opts, method, [*epochs, f"method={method}"], stages, evaluation=evaluation))
     elif name == "pretrained":
         extra, encoder = encoder_overrides(opts)
         if not extra:
             raise ValueError("the pretrained ablation needs an HPR encoder: run hpr-pretrain (README) to make "
                              "runs/hpr/hpr_encoder.pt, or pass --encoder-weights")  # fmt: skip
         arch = extra[0]
-        rows.append(_variant(out, dataset, opts, "pretrained", [*epochs, *extra], stages))
-        rows.append(_variant(out, dataset, opts, "random init", [*epochs, arch], stages))
+        rows.append(_variant(out, dataset, opts, "pretrained", [*epochs, *extra], stages, evaluation=evaluation))
+        rows.append(_variant(out, dataset, opts, "random init", [*epochs, arch], stages, evaluation=evaluation))
     elif name == "depth_noise":
+        if evaluation.cells:
+            raise ValueError("the depth_noise ablation is the depth_lidar and depth_reflective conditions: run "
+                             "`dobbe eval CKPT --conditions nominal,depth_lidar,depth_reflective`")  # fmt: skip
         trained = train_policy(dataset, out / "clean" / "policy", epochs, stages)
         for faults in (None, "lidar", "reflective"):
             episodes = evaluate(out / "clean" / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts,
@@ -90,11 +139,34 @@ def suite(out: Path, opts: DemoOptions, task_names: list[str] | None = None) -> 
 
 
 def rows_table(rows: list[dict], first: str = "variant") -> str:
+    if rows and "cells" in rows[0]:
+        return cells_table(rows, first)
     lines = [f"| {first} | demos | success | train (s) |", "| --- | --- | --- | --- |"]
     for r in rows:
         lines.append(f"| {r.get(first, r.get('variant'))} | {r.get('demos', '')} | {r['successes']}/{r['starts']} | "
                      f"{r['train_seconds']:.0f} |")  # fmt: skip
     return "\n".join(lines)
+
+
+def cells_table(rows: list[dict], first: str = "variant") -> str:
+    """One column per condition: successes/episodes, rate and 95 % Wilson interval; beside every variant after
+    the first, whether it differs from the first (">"/"<": the intervals separate, "~": not told apart)."""
+    cells = list(rows[0]["cells"])
+    head = f"| {first} | demos | train (s) | " + " | ".join(cells) + " |"
+    lines = [head, "| --- " * (3 + len(cells)) + "|"]
+    ref = {c: _rate(rows[0]["cells"][c]) for c in cells}
+    for i, r in enumerate(rows):
+        texts = []
+        for c in cells:
+            rate = _rate(r["cells"][c])
+            texts.append(rate.text() + ("" if i == 0 else f" {compare(rate, ref[c])}"))
+        lines.append(f"| {r.get(first, r.get('variant'))} | {r.get('demos', '')} | {r['train_seconds']:.0f} | "
+                     + " | ".join(texts) + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _rate(d: dict) -> Rate:
+    return Rate(int(d["successes"]), int(d["episodes"]))
 
 
 def machine_line() -> str:

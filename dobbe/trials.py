@@ -28,6 +28,9 @@ from .intervals import Rate
 EPISODES = 50  # per cell: a 95 % Wilson half-width of 13.6 points at a 50 % rate (45 give 14.3)
 STARTS = 10  # sim.robot_env.EVAL_STARTS, cycled
 RUN_FILE = "run.json"
+# The harder default evaluation: today's recipe (dobbe demo) lands between 40 % and 80 % on it (docs/results.md),
+# so it has room above and below, unlike the nominal starts where every variant scores 10/10.
+HARDER_TASK, HARDER_CELL = "drawer_open", "another_day@0.5"
 
 
 @dataclass(frozen=True)
@@ -129,13 +132,12 @@ def sim_session(env, acting, kinematics, task: str):
 
 def plan(checkpoint: Path, task: str, seed: int, cells: list[str], episodes: int, out: Path,
          rgb_size: tuple[int, int], backend: str) -> tuple[list[EpisodeJob], dict[str, list[dict]]]:  # fmt: skip
-    """The jobs still to run and the results already on disk, per cell."""
-    jobs, done = [], {}
-    for cell in cells:
-        folder = cell_dir(out, cell)
-        done[cell] = []
-        for i in range(episodes):
-            f = folder / f"episode_{i:03d}.json"
+    """The jobs still to run and the results already on disk, per cell. Jobs go episode by episode across the
+    cells, so an interrupted (or still running) evaluation has every cell's first episodes."""
+    jobs, done = [], {cell: [] for cell in cells}
+    for i in range(episodes):
+        for cell in cells:
+            f = cell_dir(out, cell) / f"episode_{i:03d}.json"
             if f.is_file():
                 done[cell].append(json.loads(f.read_text()))
             else:

@@ -8,7 +8,7 @@ camera: auto            # auto (sim: the wrist render, stretch: record3d) | reco
 camera_file: null       # the .r3d played back when camera=replay
 camera_device: 0        # record3d: index of the connected iPhone
 task: drawer_open       # sim task (sim-stick tasks lists them); with the real robot: a label for the logs
-seed: 0                 # sim scene seed
+seed: null              # sim scene seed; null: the scene the policy's demonstrations were recorded in
 episodes: 10            # one per evaluation start, cycling through sim.robot_env.EVAL_STARTS
 first_start: 0
 interactive: false      # true: keyboard commands (home, start I, step, run N, stop, status, quit)
@@ -18,6 +18,8 @@ policy_backend: auto    # auto (onnx for BC on the CPU when onnx/onnxruntime are
 threads: 2              # torch CPU threads for inference
 rgb_size: [640, 480]    # sim camera render size (the iPhone's 4:3 landscape)
 sim_depth_faults: null  # null | lidar | reflective: corrupt the sim camera's depth (robustness checks)
+sim_conditions: null    # null (nominal) | 'another day' conditions, e.g. lighting+mount@0.5 (sim.conditions)
+sim_draw: 0             # which draw of those conditions (a day)
 
 remote:                 # run the policy on another computer (robot-server serve-policy there)
   host: null            # null: in this process

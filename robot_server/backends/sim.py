@@ -8,6 +8,7 @@ joints arrive (``StretchEnv.command``), which is the synchronous move the loop w
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -15,17 +16,39 @@ import numpy as np
 from hardware.stretch import MoveResult, StretchJointState
 from sim.render import intrinsics
 from sim.robot_env import EVAL_STARTS, StretchEnv
-from sim.stick import add_depth_faults
+from sim.stick import add_depth_faults, reflective_depth
 
 from ..interfaces import CameraFrame, CameraLost
 from ..registry import RobotSetup
 
 
 def make_robot(cfg: dict) -> RobotSetup:
-    """``robot=sim``: the Stretch in the home of ``task`` (scene ``seed``), rendering ``rgb_size`` frames."""
-    env = StretchEnv(cfg["task"], seed=int(cfg.get("seed", 0)), rgb_size=tuple(cfg.get("rgb_size", (640, 480))))
+    """``robot=sim``: the Stretch in the home of ``task`` (scene ``seed``, by default the scene the policy's
+    demonstrations were recorded in), rendering ``rgb_size`` frames, under the "another day" conditions
+    ``sim_conditions`` (``sim.conditions`` cell text, e.g. ``lighting+mount@0.5``; drawn from ``sim_draw``)."""
+    from sim import conditions
+
+    seed = scene_seed(cfg)
+    cell = conditions.parse_cell(cfg.get("sim_conditions") or "nominal")
+    env = conditions.episode_env(cfg["task"], seed, cell.conditions, [seed, int(cfg.get("sim_draw") or 0)],
+                                 rgb_size=tuple(cfg.get("rgb_size", (640, 480))))  # fmt: skip
     robot = SimRobot(env)
     return RobotSetup(robot, default_camera="sim", judge=robot.success)
+
+
+def scene_seed(cfg: dict) -> int:
+    """``seed`` when given (with a warning when the policy was taught in another scene: it would fail there for
+    that reason alone), else the scene of the policy's demonstrations (``policy.provenance``), else 0."""
+    from policy.provenance import recorded_scene
+
+    recorded = recorded_scene(cfg["policy"], cfg.get("task")) if cfg.get("policy") else None
+    told = cfg.get("seed")
+    if told is None:
+        return 0 if recorded is None else recorded
+    if recorded is not None and int(told) != recorded:
+        print(f"robot-server: warning: seed={told}, but the policy's demonstrations were recorded in scene {recorded}"
+              f" ({cfg['policy']}); evaluating in scene {told}, a home the policy has not seen", file=sys.stderr)  # fmt: skip
+    return int(told)
 
 
 def make_camera(cfg: dict, setup: RobotSetup) -> SimCamera:
@@ -74,16 +97,6 @@ class SimRobot:
 
 
 DEPTH_FAULTS = ("lidar", "reflective")
-
-
-def reflective_depth(depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A shiny fixture front: the LiDAR sees the reflected room, 0.3-1 m too far, over the middle of the view
-    (the paper's failure on reflective surfaces)."""
-    d = depth.copy()
-    rows, cols = d.shape
-    r0, c0 = int(rng.integers(rows // 6, rows // 3)), int(rng.integers(cols // 6, cols // 3))
-    d[r0 : rows - r0, c0 : cols - c0] += rng.uniform(0.3, 1.0)
-    return d
 
 
 class SimCamera:
