@@ -1,7 +1,9 @@
 """Physical parts of the system: the Stick and the iPhone mount on the Stretch's wrist.
 
 The mount pose here is the single source of truth for where the phone's camera sits on the
-robot; ``sim`` places its camera with it and ``robot_server`` builds its URDF from it.
+robot; ``sim`` places its camera with it and ``robot_server`` builds its URDF from it. It is
+computed from the mount's design (``hardware.design``), the same numbers the printed parts are
+built from (``hardware.parts``, which needs the ``[hardware]`` extra; see hardware/README.md).
 """
 
 from .iphone import IPHONE_HFOV_DEG, IPHONE_SIZE, iphone_fovy, phone_body_centre, pinhole_intrinsics

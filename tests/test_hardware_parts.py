@@ -191,3 +191,44 @@ def test_every_listed_phone_builds_a_valid_clamp():
         for part in ("phone_clamp_bottom", "phone_clamp_top"):
             solid = hp.build_part(part, phone(name), D)
             assert solid.is_valid and len(solid.solids()) == 1, (name, part)
+
+
+def test_hardware_build_writes_stl_step_and_previews(tmp_path, capsys):
+    import trimesh
+
+    from hardware.cli import main
+
+    out = tmp_path / "parts"
+    assert main(["build", "--phone", "iPhone 16 Pro", "--out", str(out), "--part", "phone_clamp_top", "--part",
+                 "robot_clamp_insert_pad"]) == 0  # fmt: skip
+    for name in ("phone_clamp_top", "robot_clamp_insert_pad"):
+        stl = trimesh.load(out / f"{name}.stl")
+        assert stl.is_watertight and stl.bounds[0][2] == pytest.approx(0.0, abs=1e-6)  # on the bed
+        assert (out / f"{name}.step").read_text().startswith("ISO-10303-21")
+        assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    np.testing.assert_allclose(sorted(trimesh.load(out / "robot_clamp_insert_pad.stl").extents),
+                               sorted((D.gripper_section[0], D.pad, D.collar_z[1] - D.collar_z[0] - 2.0)), atol=0.01)  # fmt: skip
+    assert (out / "assembly_robot.png").exists() and (out / "assembly_stick.png").exists()
+    assert "iPhone 16 Pro: 2 parts" in capsys.readouterr().out
+
+
+def test_hardware_build_refuses_an_unknown_phone(tmp_path, capsys):
+    from hardware.cli import main
+
+    assert main(["build", "--phone", "iPhone 11 Pro", "--out", str(tmp_path / "p")]) == 2
+    assert "unknown phone 'iPhone 11 Pro'; known: iPhone 12 Pro" in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["iPhone 13 Pro", "iPhone 15 Pro", "iPhone 17 Pro Max"])
+def test_full_build_for_three_phones(tmp_path, name):
+    import trimesh
+
+    from hardware.cli import main
+    from hardware.parts import PARTS
+
+    assert main(["build", "--phone", name, "--out", str(tmp_path)]) == 0
+    for part in PARTS:
+        assert trimesh.load(tmp_path / f"{part}.stl").is_watertight, part
+        assert (tmp_path / f"{part}.step").stat().st_size > 1000
