@@ -173,8 +173,15 @@ class TrainContext:
         for epoch in range(start_epoch, epochs):
             model.train()
             losses = []
-            bar = progress_bar(self.batches(train_loader), total=len(train_loader), desc=f"epoch {epoch + 1}/{epochs}",
-                               unit="batch", file=sys.stderr, leave=False, disable=None)  # fmt: skip  (None: off without a TTY)
+            bar = progress_bar(
+                self.batches(train_loader),
+                total=len(train_loader),
+                desc=f"epoch {epoch + 1}/{epochs}",
+                unit="batch",
+                file=sys.stderr,
+                leave=False,
+                disable=None,
+            )  # fmt: skip  (None: off without a TTY)
             for batch in bar:
                 image, depth = self.inputs(batch, augment)
                 with torch.autocast(device.type, enabled=use_amp):

@@ -49,7 +49,7 @@ class ConvertOptions:
     val: bool = False
     gripper_model: Path | None = None
     gripper_from_metadata: bool = False
-    gripper_filter: int = 5  # temporal median window for model predictions (1 = off)
+    gripper_filter: int | None = None  # temporal median window for model predictions (1 = off; None: the labeler's)
     overwrite: bool = False
     max_bad_frames: float = 0.05  # fraction of repaired RGB (or blank depth) frames tolerated
     video: VideoSettings = field(default_factory=VideoSettings)
@@ -86,12 +86,18 @@ class _Frame:
     conf_bytes: bytes | None
     rgb_error: str | None = None
     depth_error: str | None = None
+    label_input: np.ndarray | None = None  # what the gripper labeler reads of this frame (labeler.prepare)
 
 
-def _read_frame(reader: R3DReader, i: int) -> _Frame:
+def _read_frame(reader: R3DReader, i: int, labeler=None) -> _Frame:
     f = _Frame(None, None, None, None, None)
     try:
-        f.rgb = image.resize_to_model(reader.read_rgb(i, image.MODEL_FRAME_SIZE))
+        if labeler is not None and labeler.reads_full_frame:  # one full decode serves both
+            full = reader.read_rgb(i)
+            f.rgb, f.label_input = image.resize_to_model(full), labeler.prepare(full)
+        else:
+            f.rgb = image.resize_to_model(reader.read_rgb(i, image.MODEL_FRAME_SIZE))
+            f.label_input = f.rgb
     except FrameError as e:
         f.rgb_error = str(e)
     try:
@@ -108,22 +114,22 @@ def _read_frame(reader: R3DReader, i: int) -> _Frame:
     return f
 
 
-def _frames(reader: R3DReader, threads: int) -> Iterator[_Frame]:
+def _frames(reader: R3DReader, threads: int, labeler=None) -> Iterator[_Frame]:
     """Frames in order; with threads > 1 decoding runs ahead in a pool (cv2 and lzfse release
     the GIL) while the caller encodes video."""
     n = len(reader)
     if threads <= 1:
         for i in range(n):
-            yield _read_frame(reader, i)
+            yield _read_frame(reader, i, labeler)
         return
     lookahead = threads * 4
     with ThreadPoolExecutor(threads) as pool:
-        pending = [pool.submit(_read_frame, reader, i) for i in range(min(n, lookahead))]
+        pending = [pool.submit(_read_frame, reader, i, labeler) for i in range(min(n, lookahead))]
         for i in range(n):
             frame = pending[i].result()
             pending[i] = None  # free memory as we go
             if i + lookahead < n:
-                pending.append(pool.submit(_read_frame, reader, i + lookahead))
+                pending.append(pool.submit(_read_frame, reader, i + lookahead, labeler))
             yield frame
 
 
@@ -166,7 +172,8 @@ _labelers: dict[str, object] = {}
 
 
 def _labeler(path: Path):
-    from .gripper import GripperLabeler  # torch is imported only when a model is used
+    """Our labeler or the original Dobb-E ``gripper_model.pth`` (``gripper.load_labeler`` tells them apart)."""
+    from .gripper import load_labeler  # torch is imported only when a model is used
 
     key = str(path)
     if key not in _labelers:
@@ -174,7 +181,7 @@ def _labeler(path: Path):
             import torch
 
             torch.set_num_threads(1)
-        _labelers[key] = GripperLabeler.load(path)
+        _labelers[key] = load_labeler(path)
     return _labelers[key]
 
 
@@ -251,21 +258,21 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
 
         bad_rgb: list[int] = []
         bad_depth: list[int] = []
-        predictions: list[np.ndarray] = []
+        predictions: list = []  # futures of per-batch openings
         batch: list[np.ndarray] = []
         with H264Writer(out / layout.VIDEO, image.MODEL_FRAME_SIZE, image.MODEL_FRAME_SIZE, md.fps,
-                        options.video) as video:  # fmt: skip
+                        options.video) as video, ThreadPoolExecutor(1) as inference:  # fmt: skip
 
-            def emit(rgb: np.ndarray) -> None:
-                video.write(rgb)
+            def emit(frame: _Frame) -> None:
+                video.write(frame.rgb)
                 if labeler is not None:
-                    batch.append(rgb)
-                    if len(batch) == 64:
-                        predictions.append(labeler.predict(np.stack(batch)))
+                    batch.append(frame.label_input)
+                    if len(batch) == labeler.batch_size:  # inferred beside decoding (ONNX Runtime and torch free the GIL)
+                        predictions.append(inference.submit(labeler.predict_prepared, np.stack(batch)))
                         batch.clear()
 
             previous, leading = None, 0  # leading: bad frames before the first good one
-            for i, frame in enumerate(_frames(reader, options.threads)):
+            for i, frame in enumerate(_frames(reader, options.threads, labeler)):
                 if frame.depth is None:
                     bad_depth.append(i)
                 depth.add(frame.depth, frame.depth_bytes)
@@ -277,7 +284,7 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
                         leading += 1
                         continue
                 else:
-                    previous = frame.rgb
+                    previous = frame
                 for _ in range(leading + 1):  # a bad first frame takes the first good one
                     emit(previous)
                 leading = 0
@@ -292,8 +299,8 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
                 raise ConversionError(
                     f"{len(bad_depth)}/{n} depth frames missing or corrupt (limit {options.max_bad_frames:.0%})"
                 )
-        if labeler is not None and batch:
-            predictions.append(labeler.predict(np.stack(batch)))
+            if labeler is not None and batch:
+                predictions.append(inference.submit(labeler.predict_prepared, np.stack(batch)))
 
         if bad_rgb:
             warnings.append(f"{len(bad_rgb)} bad RGB frame(s) repeated from a neighbour: {_ranges(bad_rgb)}")
@@ -302,7 +309,8 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
         if labeler is not None:
             from .gripper import median_filter
 
-            gripper = median_filter(np.concatenate(predictions), options.gripper_filter)
+            window = options.gripper_filter or labeler.default_filter
+            gripper = median_filter(np.concatenate([p.result() for p in predictions]), window)
         else:
             gripper = md.gripper
         rel = pose.relative_poses(md.camera_to_world(), md.orientation)
@@ -320,6 +328,7 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
             "axis_change": md.orientation,  # which P the labels used (robot side needs it)
             "fps": md.fps,
             "gripper_source": options.gripper_source(),
+            "gripper_model_format": labeler.format if labeler is not None else None,  # ours or the original's file
             "bad_rgb_frames": bad_rgb,
             "bad_depth_frames": bad_depth,
             "warnings": warnings,
@@ -478,11 +487,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--val", action="store_true", help="write into ENV_val (the validation split)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--gripper-model", type=Path, metavar="PATH",
-                   help="gripper labeler checkpoint (from `stick-data gripper train`) that reads the opening from each frame")  # fmt: skip
+                   help="gripper labeler that reads the opening from each frame: ours (`stick-data gripper train`) "
+                        "or the original Dobb-E gripper_model.pth")  # fmt: skip
     g.add_argument("--gripper-from-metadata", action="store_true",
                    help="take the opening from the recording's 'gripper' metadata key (simulated Stick)")  # fmt: skip
-    p.add_argument("--gripper-filter", type=int, default=5, metavar="N",
-                   help="temporal median window over model predictions, odd (default 5; 1 = off)")  # fmt: skip
+    p.add_argument("--gripper-filter", type=int, default=None, metavar="N",
+                   help="temporal median window over model predictions, odd (1 = off; default: 5 for our "
+                        "labeler, 1 for the original Dobb-E gripper_model.pth, which labels every frame alone)")  # fmt: skip
     p.add_argument("--workers", type=int, default=0, metavar="N", help="parallel processes (default: one per core)")
     p.add_argument("--shard", type=_shard, metavar="I/N",
                    help="convert only shard I of N (0-based) of the sorted inputs, e.g. $SLURM_ARRAY_TASK_ID/16")  # fmt: skip
@@ -501,7 +512,7 @@ def run(args: argparse.Namespace) -> int:
         print("stick-data convert: say where gripper openings come from: --gripper-model PATH "
               "(train one with `stick-data gripper train`) or --gripper-from-metadata", file=sys.stderr)  # fmt: skip
         return 2
-    if args.gripper_filter < 1 or args.gripper_filter % 2 == 0:
+    if args.gripper_filter is not None and (args.gripper_filter < 1 or args.gripper_filter % 2 == 0):
         print("stick-data convert: --gripper-filter must be an odd number >= 1", file=sys.stderr)
         return 2
     if args.gripper_model is not None:

@@ -147,3 +147,31 @@ def write_policy_checkpoint(path: Path, use_depth: bool, seed: int = 0) -> dict:
     torch.save({"cfg": cfg, "epoch": 49, "model": sd, "optimizer": optimizer.state_dict(),
                 "scheduler": scheduler.state_dict(), "loss_fn": torch.nn.MSELoss().state_dict()}, path)  # fmt: skip
     return sd
+
+
+# ---------------------------------------------------------------- the original gripper labeler
+
+
+def write_gripper_model(path: Path, seed: int = 0) -> dict:
+    """The original ``gripper_model.pth``: a bare state dict, ResNet18 under ``resnet18.`` (no ``fc``), then
+    ``regressor.{1,4,6}`` (Linear 512->256, 256->128, 128->1 between Dropout/ReLU layers)."""
+    gen = torch.Generator().manual_seed(seed)
+    sd = resnet_state_dict("resnet18", "resnet18.", gen)
+    for index, (cout, cin) in {1: (256, 512), 4: (128, 256), 6: (1, 128)}.items():
+        sd[f"regressor.{index}.weight"] = torch.randn(cout, cin, generator=gen) * (2 / cin) ** 0.5
+        sd[f"regressor.{index}.bias"] = 0.05 * torch.randn(cout, generator=gen)
+    torch.save(sd, path)
+    return sd
+
+
+def gripper_opening(sd: dict, rgb: np.ndarray) -> float:
+    """The original labeler on one full-resolution RGB frame: PIL ``Resize((224, 224))`` (bilinear), ToTensor,
+    ImageNet mean/std, ResNet18 features, the regressor, sigmoid."""
+    from PIL import Image
+
+    small = np.asarray(Image.fromarray(rgb).resize((224, 224), Image.BILINEAR), dtype=np.float64) / 255.0
+    x = torch.from_numpy(((small - IMAGENET_MEAN) / IMAGENET_STD).transpose(2, 0, 1).copy())[None]
+    h = resnet_features(x, sd, "resnet18.", "resnet18")
+    h = F.relu(linear(h, sd, "regressor.1"))
+    h = F.relu(linear(h, sd, "regressor.4"))
+    return float(torch.sigmoid(linear(h, sd, "regressor.6"))[0, 0])

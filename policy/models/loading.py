@@ -205,7 +205,9 @@ def _dobbe_policy(obj: Any, source: str, use_depth: bool | None) -> tuple[BCPoli
     encoder = ResNetEncoder(arch)
     width = sd["fc1.weight"].shape[1]
     if width != 2 * encoder.out_dim:
-        raise ValueError(f"{source}: fc1 takes {width} inputs; the original Dobb-E policy's takes {2 * encoder.out_dim}")
+        raise ValueError(
+            f"{source}: fc1 takes {width} inputs; the original Dobb-E policy's takes {2 * encoder.out_dim}"
+        )
     policy = BCPolicy(encoder, use_depth=use_depth, duplicate_features=not use_depth)
     try:
         policy.load_state_dict(sd, strict=True)
@@ -228,8 +230,12 @@ def dobbe_payload(obj: Mapping[str, Any], source: str) -> dict:
         "model": policy.state_dict(),
         "stats": {"mean": policy.act_mean.tolist(), "std": policy.act_std.tolist()},
         "preprocess": PreprocessConfig(image_size=224, use_depth=policy.use_depth, mode=DOBBE_ORIGINAL).to_dict(),
-        "config": {"method": {"name": "bc"}, "model": model_cfg, "dobbe_cfg": dict(obj["cfg"]),
-                   "data": {"root": None, "k": DOBBE_K, "val_fraction": 0.1, "seed": 0, "cache_dir": None}},
+        "config": {
+            "method": {"name": "bc"},
+            "model": model_cfg,
+            "dobbe_cfg": dict(obj["cfg"]),
+            "data": {"root": None, "k": DOBBE_K, "val_fraction": 0.1, "seed": 0, "cache_dir": None},
+        },
         "axis_change": "portrait",
         "gripper_threshold": DOBBE_GRIPPER_THRESHOLD,
         "epoch": obj.get("epoch"),

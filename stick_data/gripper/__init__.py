@@ -5,6 +5,10 @@ The converter (``stick-data convert --gripper-model PATH``) feeds it exactly the
 dataset frames (``image.resize_to_model(reader.read_rgb(i, 256))``) and may smooth the result
 with ``median_filter``; ``stick-data gripper train`` makes the checkpoint (see ``train``).
 
+``load_labeler(path)`` also reads the original Dobb-E ``gripper_model.pth`` (a bare ResNet18 state dict, told
+apart by its keys) as an ``original.OriginalLabeler``, which reads the full-resolution frame as the original did.
+Both offer ``prepare`` (one frame, run in the converter's decoding threads) and ``predict_prepared`` (a batch).
+
 Speed (measured on this project's 2-core CPU machine, torch and cv2 on one thread, 240
 frames): ``predict`` takes about 0.27 ms per frame including preprocessing (box resize to
 128x128 and normalization ~0.08 ms, network ~0.15 ms), so a 120-frame recording costs ~35 ms.
@@ -17,15 +21,32 @@ import os
 import numpy as np
 import torch
 
-from .model import GripperNet, TrainingInfo, check_frames, load_checkpoint, preprocess
+from .model import FORMAT, GripperNet, TrainingInfo, check_frames, from_payload, load_checkpoint, preprocess, read_file
 
-__all__ = ["GripperLabeler", "median_filter"]
+__all__ = ["GripperLabeler", "load_labeler", "median_filter"]
+
+
+def load_labeler(path: str | os.PathLike, device: str | torch.device = "cpu", threads: int | None = None):
+    """Our labeler checkpoint or the original Dobb-E ``gripper_model.pth``, by its keys; ``ValueError`` naming the
+    file otherwise. ``threads``: inference threads of the original's network (default: torch's)."""
+    from pathlib import Path
+
+    from .original import OriginalLabeler, is_original_state_dict
+
+    payload = read_file(path, device)
+    if is_original_state_dict(payload):
+        return OriginalLabeler.load(payload, path, threads=threads)
+    model, info = from_payload(payload, Path(path), device)
+    return GripperLabeler(model, info, device)
 
 
 class GripperLabeler:
     """A trained ``GripperNet`` ready for inference (eval mode, no grad, fixed batches)."""
 
     batch_size = 64  # large enough to amortize per-call overhead, small enough to stay in cache
+    reads_full_frame = False  # reads the 256x256 dataset frame
+    format = FORMAT
+    default_filter = 5  # temporal median window the converter applies unless told otherwise
 
     def __init__(self, model: GripperNet, info: TrainingInfo, device: str | torch.device = "cpu"):
         self.device = torch.device(device)
@@ -40,6 +61,12 @@ class GripperLabeler:
     @property
     def input_size(self) -> int:
         return self.model.config.input_size
+
+    def prepare(self, frame: np.ndarray) -> np.ndarray:
+        return frame
+
+    def predict_prepared(self, frames: np.ndarray) -> np.ndarray:
+        return self.predict(frames)
 
     def predict(self, frames: np.ndarray) -> np.ndarray:
         """(B, 256, 256, 3) uint8 RGB -> (B,) float64 openings in [0, 1]."""

@@ -128,17 +128,26 @@ def save_checkpoint(path: str | os.PathLike, model: GripperNet, info: TrainingIn
     return torch_save_atomic(path, payload)
 
 
-def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[GripperNet, TrainingInfo]:
-    """Raises ``ValueError("<path>: ...")`` for a missing file, a non-labeler file or another version."""
+def read_file(path: str | os.PathLike, device: str | torch.device = "cpu") -> object:
+    """``torch.load(weights_only=True)`` of a labeler file; ``ValueError("<path>: ...")`` when missing or unreadable."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: gripper model file not found")
     try:
-        payload = torch.load(path, map_location=device, weights_only=True)
+        return torch.load(path, map_location=device, weights_only=True)
     except Exception as e:  # torch raises pickle, zip and runtime errors for foreign files
         raise ValueError(f"{path}: not a gripper labeler checkpoint (cannot be loaded: {e})") from None
+
+
+def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[GripperNet, TrainingInfo]:
+    """Raises ``ValueError("<path>: ...")`` for a missing file, a non-labeler file or another version."""
+    return from_payload(read_file(path, device), Path(path), device)
+
+
+def from_payload(payload: object, path: Path, device: str | torch.device = "cpu") -> tuple[GripperNet, TrainingInfo]:
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a gripper labeler checkpoint (no '{FORMAT}' format tag)")
+        raise ValueError(f"{path}: not a gripper labeler checkpoint (no '{FORMAT}' format tag, and not the original "
+                         "Dobb-E gripper_model.pth layout)")  # fmt: skip
     if payload.get("version") != FORMAT_VERSION:
         raise ValueError(f"{path}: gripper checkpoint format version {payload.get('version')!r}, "
                          f"this code reads version {FORMAT_VERSION}")  # fmt: skip
