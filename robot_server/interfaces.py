@@ -18,7 +18,7 @@ import numpy as np
 
 from hardware.stretch import MoveResult, StretchJointState  # one record and one state for every backend
 
-__all__ = ["CameraFrame", "CameraLost", "Camera", "MoveResult", "Robot", "StretchJointState"]
+__all__ = ["CameraFrame", "CameraLost", "Camera", "MoveResult", "Robot", "RobotStopped", "StretchJointState"]
 
 
 def hardware_module(name: str, needed_for: str, install: str) -> ModuleType:
@@ -31,6 +31,11 @@ def hardware_module(name: str, needed_for: str, install: str) -> ModuleType:
 
 class CameraLost(RuntimeError):
     """No frame arrived within the deadline, or the stream ended: the loop stops the robot."""
+
+
+class RobotStopped(RuntimeError):
+    """The robot cannot go on (its run-stop is on, the driver failed): the episode ends and the robot holds.
+    The message says what happened and what to do."""
 
 
 @dataclass(frozen=True)

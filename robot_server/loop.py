@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from .episode_log import EpisodeRecorder
-from .interfaces import Camera, CameraFrame, CameraLost, Robot, StretchJointState
+from .interfaces import Camera, CameraFrame, CameraLost, Robot, RobotStopped, StretchJointState
 from .kinematics import StretchKinematics
 from .planner import MotionPlanner, StepPlan
 
@@ -57,16 +57,17 @@ class EpisodeResult:
     start: int
     success: bool
     steps: int
-    end_reason: str  # success | max_steps | camera_lost | stale_frame | rejected | stopped
+    end_reason: str  # success | max_steps | camera_lost | stale_frame | robot_stopped | rejected | stopped
     seconds: float  # wall clock
     records: list[StepRecord] = field(default_factory=list)
     camera_path: list[list[float]] = field(default_factory=list)  # camera positions, root frame
+    message: str = ""  # what ended the episode, in words (a lost camera, the run-stop)
 
     def summary(self) -> dict:
         compute = [r.seconds["total_compute"] for r in self.records]
         return {
             "start": self.start, "success": self.success, "steps": self.steps, "end_reason": self.end_reason,
-            "seconds": round(self.seconds, 3), "executed": sum(r.executed for r in self.records),
+            "message": self.message, "seconds": round(self.seconds, 3), "executed": sum(r.executed for r in self.records),
             "median_compute_ms": round(1000 * float(np.median(compute)), 2) if compute else None,
         }  # fmt: skip
 
@@ -134,13 +135,18 @@ class ControlLoop:
                     recorder: EpisodeRecorder | None = None,
                     should_stop: Callable[[], bool] = lambda: False) -> EpisodeResult:  # fmt: skip
         """Steps from wherever the robot is (the caller moved it to ``start``) until success, the step
-        limit, a lost camera, too many refused steps, or ``should_stop()``."""
+        limit, a lost camera, a robot that stops (``RobotStopped``: its run-stop), too many refused steps,
+        or ``should_stop()``."""
         limit = min(max_steps or self.safety.max_steps, self.safety.max_steps)
         t0 = time.perf_counter()
         result = EpisodeResult(start, False, 0, "max_steps", 0.0)
-        result.camera_path.append(self.kinematics.camera_pose(self.robot.joints())[:3, 3].tolist())
         rejected = 0
         try:
+            try:
+                result.camera_path.append(self.kinematics.camera_pose(self.robot.joints())[:3, 3].tolist())
+            except RobotStopped as e:
+                self.robot.hold()
+                result.end_reason, result.message, limit = "robot_stopped", str(e), 0
             for i in range(limit):
                 if should_stop():
                     result.end_reason = "stopped"
@@ -149,6 +155,11 @@ class ControlLoop:
                     record = self.step(i, recorder)
                 except CameraLost as e:
                     result.end_reason = "stale_frame" if "stale" in str(e) else "camera_lost"
+                    result.message = str(e)
+                    break
+                except RobotStopped as e:  # the robot refuses to go on: hold, and say why
+                    self.robot.hold()
+                    result.end_reason, result.message = "robot_stopped", str(e)
                     break
                 result.records.append(record)
                 result.steps = i + 1

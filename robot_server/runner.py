@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import IO
 
 from .episode_log import EpisodeRecorder
-from .interfaces import Camera, Robot
+from .interfaces import Camera, Robot, RobotStopped
 from .kinematics import StretchKinematics
 from .loop import ActingPolicy, ControlLoop, EpisodeResult
 from .planner import MotionPlanner
@@ -91,11 +91,17 @@ def run_one(session: Session, start: int, number: int, ask: Callable[[str], str]
             should_stop: Callable[[], bool] = lambda: False, go_to_start: bool = True,
             max_steps: int | None = None) -> EpisodeResult:  # fmt: skip
     if go_to_start:
-        session.robot.start(start)
+        try:
+            session.robot.start(start)
+        except RobotStopped as e:  # e.g. the run-stop is on: no episode, nothing logged, nobody asked
+            session.robot.hold()
+            return EpisodeResult(start, False, 0, "robot_stopped", 0.0, message=str(e))
     recorder = EpisodeRecorder(session.log_dir, f"episode_{number:03d}") if session.log_dir else None
     result = session.loop.run_episode(
         start, success=session.judge, max_steps=max_steps, recorder=recorder, should_stop=should_stop
     )
+    if result.end_reason == "robot_stopped":
+        return result  # not judged: the operator has the robot to see to
     if session.judge is None:  # the real robot: the operator judges
         result.success = ask(f"episode {number} (start {start}): success? [y/N] ").strip().lower().startswith("y")
         result.end_reason = "success" if result.success else result.end_reason
@@ -136,7 +142,11 @@ def run(cfg: dict, stdin: IO[str] | None = None, stdout: IO[str] | None = None) 
                 r = run_one(session, start, j, ask=lambda q: _ask(q, stdin, stdout))
                 results.append(r)
                 print(f"episode {j + 1}: start {start}: {'success' if r.success else 'failure'} ({r.end_reason}) "
-                      f"after {r.steps} steps, {r.seconds:.1f} s", file=sys.stderr, flush=True)  # fmt: skip
+                      f"after {r.steps} steps, {r.seconds:.1f} s{': ' + r.message if r.message else ''}",
+                      file=sys.stderr, flush=True)  # fmt: skip
+                if r.end_reason == "robot_stopped":
+                    print("robot-server: the robot stopped; no further episodes", file=sys.stderr, flush=True)
+                    break
     finally:
         session.close()
     summary = summarize(session.task, cfg.get("robot", "sim"), results, session.log_dir)
@@ -202,6 +212,9 @@ class Console:
                 self._do(words[0], words[1:])
             except (ValueError, IndexError) as e:
                 self.say(f"bad command {line!r}: {e}. {self.HELP}")
+            except RobotStopped as e:
+                self.session.robot.hold()
+                self.say(f"{words[0]}: the robot stopped: {e}")
 
     def _do(self, command: str, args: list[str]) -> None:
         s = self.session
@@ -221,7 +234,8 @@ class Console:
                         should_stop=self._stop_requested, max_steps=steps)  # fmt: skip
             self.results.append(r)
             self.episodes += 1
-            self.say(f"run: {r.end_reason} after {r.steps} steps ({'success' if r.success else 'no success'})")
+            self.say(f"run: {r.end_reason} after {r.steps} steps ({'success' if r.success else 'no success'})"
+                     f"{': ' + r.message if r.message else ''}")  # fmt: skip
         elif command == "stop":
             s.robot.hold()
             self.say("holding")

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +17,11 @@ import pytest
 from fakes import record3d as fake_record3d
 from fakes import stretch_body as fake_stretch_body
 
-from hardware.stretch import StretchJointState
+from hardware.stretch import GRIPPER_CLOSED, GRIPPER_OPEN, StretchJointState
 from robot_server.backends.stretch import StretchBodyConfig, StretchBodyRobot
 from robot_server.cameras.record3d import Record3DCamera
 from robot_server.cameras.replay import ReplayCamera
-from robot_server.interfaces import CameraLost
+from robot_server.interfaces import CameraLost, RobotStopped
 from robot_server.kinematics import StretchKinematics
 from robot_server.loop import ControlLoop
 from robot_server.planner import MotionPlanner
@@ -35,51 +37,146 @@ def stretch(monkeypatch):
     monkeypatch.setitem(sys.modules, "stretch_body", package)
     monkeypatch.setitem(sys.modules, "stretch_body.robot", package.robot)
     offsets = ((0.0, 0.0), (0.03, -0.02))
-    config = StretchBodyConfig(
-        home=StretchJointState(base_x=0.0, lift=0.8, arm=0.05), poll_s=0.0, start_offsets=offsets
-    )
+    config = StretchBodyConfig(home=StretchJointState(base_x=0.0, lift=0.8, arm=0.05), start_offsets=offsets)
     robot = StretchBodyRobot(config)
     yield robot
     robot.close()
 
 
+def started_fake(**world) -> fake_stretch_body.Robot:
+    fake = fake_stretch_body.Robot()
+    for key, value in world.items():
+        setattr(fake.world, key, value)
+    assert fake.startup()
+    return fake
+
+
 def test_stretch_backend_starts_the_robot_through_stretch_body(stretch):
     fake = stretch.robot
-    assert isinstance(fake, fake_stretch_body.Robot) and fake.started
-    assert stretch.joints().base_x == 0.0  # odometry x of 1.25 m at startup is the origin of base_x
+    assert isinstance(fake, fake_stretch_body.Robot) and fake.started and fake.non_dxl_thread.is_alive()
+    assert stretch.joints().base_x == 0.0
 
 
-def test_base_moves_are_signed_and_joints_arrive(stretch):
+def test_status_comes_from_the_threads_so_a_move_waits_for_fresh_stopped_readings(stretch):
     fake = stretch.robot
-    result = stretch.command({"base_x": -0.03, "lift": 0.7, "arm": 0.2, "wrist_yaw": 0.3, "gripper": 0.3}, 5.0)
-    assert result.reached
-    assert ("base", "translate_by", pytest.approx(-0.03)) in fake.log  # backwards is negative
-    got = stretch.joints()
-    assert got.base_x == pytest.approx(-0.03, abs=1e-3) and got.lift == pytest.approx(0.7, abs=1e-3)
-    assert got.wrist_yaw == pytest.approx(0.3, abs=1e-3) and got.gripper == pytest.approx(0.3, abs=1e-3)
-    assert ("stretch_gripper", "move_to", pytest.approx(50.0)) in fake.log  # fully open = gripper_open_pct
-    stretch.command({"base_x": 0.02}, 5.0)
-    assert fake.log[-0:] and ("base", "translate_by", pytest.approx(0.05, abs=1e-3)) in fake.log
-    stretch.command({"gripper": -0.1}, 5.0)
-    assert ("stretch_gripper", "move_to", pytest.approx(-50.0 / 3)) in fake.log
-
-
-def test_homing_never_drives_the_base_and_starts_offset_from_home(stretch):
-    fake = stretch.robot
-    stretch.command({"base_x": 0.1}, 5.0)
-    fake.log.clear()
-    assert stretch.home(timeout=5.0).reached
-    assert not [e for e in fake.log if e[0] == "base"]
-    assert stretch.joints().base_x == pytest.approx(0.1, abs=1e-3) and stretch.joints().lift == pytest.approx(
-        0.8, abs=1e-3
+    fake.lift.move_to(0.7)
+    fake.push_command()
+    time.sleep(0.1)
+    first = fake.lift.status["pos"]
+    second = fake.lift.status["pos"]  # Robot.pull_status() is a no-op: only the 25 Hz thread refreshes this
+    assert first == second and fake.lift.motor.status["is_mg_moving"]
+    t0 = time.monotonic()
+    result = stretch.command({"lift": 0.6, "arm": 0.2, "wrist_yaw": 0.4}, 10.0)
+    took = time.monotonic() - t0
+    assert result.reached and result.pending == ()
+    # 0.1 m at the lift's 0.11 m/s and 0.1 m at the arm's 0.14 m/s: the wait lasted the travel
+    assert took > 0.1 / 0.14 and stretch.joints().lift == pytest.approx(0.6, abs=0.008)
+    assert stretch.joints().arm == pytest.approx(0.2, abs=0.008) and stretch.joints().wrist_yaw == pytest.approx(
+        0.4, abs=0.03
     )
-    stretch.start(3)  # modulo the 2 configured starts: start 1
-    lateral, height = stretch.config.start_offsets[1]
-    assert stretch.joints().base_x == pytest.approx(lateral, abs=1e-3)
-    assert stretch.joints().lift == pytest.approx(0.8 + height, abs=1e-3)
-    fake.log.clear()
+
+
+def test_base_moves_are_signed_increments_and_translate_by_zero_stops(stretch):
+    log = stretch.robot.world.log
+    assert stretch.command({"base_x": -0.03}, 5.0).reached
+    assert ("base", "translate_by", pytest.approx(-0.03)) in log  # backwards is negative
+    assert stretch.command({"base_x": 0.02}, 5.0).reached
+    assert ("base", "translate_by", pytest.approx(0.05, abs=1e-3)) in log  # from where it is
+    assert not stretch.command({"base_x": 0.5}, 0.2).reached  # 0.47 m at 0.12 m/s cannot arrive in 0.2 s
     stretch.hold()
-    assert ("base", "translate_by", 0.0) in fake.log and ("robot", "push_command") in fake.log
+    time.sleep(0.1)
+    stopped_at = stretch.joints().base_x
+    time.sleep(0.3)
+    assert ("base", "translate_by", 0.0) in log and stretch.joints().base_x == pytest.approx(stopped_at, abs=1e-3)
+
+
+def test_the_gripper_uses_stretch_bodys_percent_scale_and_conversion(stretch):
+    fake, log = stretch.robot, stretch.robot.world.log
+    gripper = fake.end_of_arm.get_joint("stretch_gripper")
+    assert gripper.pct_max_open == pytest.approx(177.6, abs=0.1)  # the SE3 SG3's range_t, far above 50
+    assert stretch.command({"gripper": GRIPPER_OPEN}, 5.0).reached
+    open_pct = [e[2] for e in log if e[:2] == ("stretch_gripper", "move_to")][-1]
+    assert open_pct == pytest.approx(79.8, abs=0.1)  # gripper_conversion.finger_to_robotis(0.3 rad)
+    # the demos' opening: ~10 cm between the fingertips (50 pct would have given 6.4 cm)
+    assert gripper.gripper_conversion.robotis_to_aperture(open_pct) == pytest.approx(0.1026, abs=1e-3)
+    assert gripper.gripper_conversion.robotis_to_aperture(50.0) == pytest.approx(0.064, abs=1e-3)
+    assert stretch.joints().gripper == pytest.approx(GRIPPER_OPEN, abs=1e-3)
+    assert stretch.command({"gripper": GRIPPER_CLOSED}, 5.0).reached
+    assert log[-1] == ("robot", "push_command") and ("stretch_gripper", "move_to", -35.0) in log[-3:]
+
+
+def test_a_grasp_is_waited_for_and_arrives_when_the_fingers_stop_on_the_object(monkeypatch):
+    fake = started_fake(object_pct=20.0)  # an object ~2.6 cm wide between the pads
+    robot = StretchBodyRobot(StretchBodyConfig(), robot=fake)
+    assert robot.command({"gripper": GRIPPER_OPEN}, 5.0).reached
+    t0 = time.monotonic()
+    result = robot.command({"gripper": GRIPPER_CLOSED}, 5.0)
+    assert result.reached and time.monotonic() - t0 > 0.3  # ~60 pct of travel at ~120 pct/s, then two readings
+    assert robot.joints().gripper == pytest.approx(fake.end_of_arm.get_joint("stretch_gripper").gripper_conversion
+                                                   .robotis_to_finger(20.0), abs=1e-3)  # fmt: skip
+    robot.close()
+    assert not fake.world.dropped  # the end of the session keeps the grip
+
+
+def test_release_on_close_lets_stretch_body_drop_the_torque():
+    fake = started_fake(object_pct=20.0)
+    robot = StretchBodyRobot(StretchBodyConfig(release_on_close=True), robot=fake)
+    assert robot.command({"gripper": GRIPPER_CLOSED}, 5.0).reached
+    robot.close()
+    assert fake.world.dropped and not fake.end_of_arm.get_joint("wrist_yaw").torque_enabled
+
+
+def test_a_sagging_pitch_arrives_and_does_not_drift():
+    fake = started_fake(pitch_sag=0.05)  # the phone pulls the P-only pitch 0.05 rad below its goal
+    robot = StretchBodyRobot(StretchBodyConfig(), robot=fake)
+    for _ in range(3):
+        target = robot.joints().wrist_pitch - 0.1
+        assert robot.command({"wrist_pitch": target}, 5.0).reached
+        assert robot.joints().wrist_pitch == pytest.approx(target)  # the commanded pitch, not the sagged one
+    assert fake.end_of_arm.get_joint("wrist_pitch").status["pos"] == pytest.approx(-0.35, abs=0.01)  # -0.3 - sag
+    fake.world.pitch_sag = 0.3  # pushed far off: that is reported, and the move does not arrive
+    time.sleep(0.2)
+    assert robot.joints().wrist_pitch == pytest.approx(-0.6, abs=0.01)
+    result = robot.command({"wrist_pitch": -0.4}, 0.5)
+    assert not result.reached and result.pending == ("wrist_pitch",)
+    robot.close()
+
+
+def test_an_unhomed_robot_is_refused_with_the_command_that_homes_it():
+    fake = started_fake(homed=False)
+    fake.lift.move_to(0.9)  # what stretch_body does then: a warning, no motion
+    fake.push_command()
+    assert fake.lift._axis.goal == 0.6
+    with pytest.raises(RobotStopped, match="not homed.*stretch_robot_home.py"):
+        StretchBodyRobot(StretchBodyConfig(), robot=fake)
+    assert ("robot", "stop") in fake.world.log
+
+
+def test_the_run_stop_ends_the_episode_holds_and_nothing_resumes(stretch, tmp_path):
+    rec = synthetic.make_recording(tmp_path / "r.r3d", n_frames=6)
+    kin = StretchKinematics()
+    assert stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 10.0).reached
+    fake = stretch.robot
+    loop = ControlLoop(stretch, ReplayCamera(rec.path), StillPolicy(), MotionPlanner(kin, "landscape", 0.5), kin)
+    step = loop.step
+
+    def step_then_runstop(i, recorder=None):
+        record = step(i, recorder)
+        if i == 1:
+            fake.world.runstop = True  # the operator presses the button after the second step
+            time.sleep(0.1)
+        return record
+
+    loop.step = step_then_runstop
+    result = loop.run_episode(0)
+    assert result.end_reason == "robot_stopped" and result.steps == 2 and "run-stop" in result.message
+    with pytest.raises(RobotStopped):  # refused while the run-stop is on
+        stretch.joints()
+    fake.world.runstop = False  # released: nothing is commanded again
+    time.sleep(0.2)
+    held = stretch.joints()
+    time.sleep(0.3)
+    assert stretch.joints() == held
 
 
 def test_unknown_commands_are_refused(stretch):
@@ -104,13 +201,14 @@ class StillPolicy:
 def test_the_loop_drives_the_stretch_backend_from_a_replayed_recording(stretch, tmp_path):
     rec = synthetic.make_recording(tmp_path / "r.r3d", n_frames=3)
     kin = StretchKinematics()
-    stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 5.0)
+    assert stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 10.0).reached
     loop = ControlLoop(stretch, ReplayCamera(rec.path), StillPolicy(), MotionPlanner(kin, "landscape", 0.5), kin)
     before = kin.camera_pose(stretch.joints())
     result = loop.run_episode(0)
     assert result.end_reason == "camera_lost" and result.steps == 3  # the recording ends: the robot holds
+    assert all(r.reached for r in result.records)
     moved = np.linalg.norm(kin.camera_pose(stretch.joints())[:3, 3] - before[:3, 3])
-    assert moved == pytest.approx(0.03, abs=0.003)
+    assert moved == pytest.approx(0.03, abs=0.006)
 
 
 # ---------------------------------------------------------------- Record3D over USB
@@ -120,40 +218,78 @@ def test_the_loop_drives_the_stretch_backend_from_a_replayed_recording(stretch, 
 def phone(monkeypatch):
     monkeypatch.setitem(sys.modules, "record3d", fake_record3d.module())
     camera = Record3DCamera(0)
-    yield camera, fake_record3d.Record3DStream.last
+    stream = fake_record3d.Record3DStream.last
+    yield camera, stream
     camera.close()
+    assert stream.thread_exceptions == []  # nothing ever raised on the library's thread
 
 
-def test_portrait_phones_are_turned_to_the_training_orientation(phone):
+def test_portrait_phones_are_turned_to_the_training_orientation_with_the_real_intrinsics(phone):
     camera, stream = phone
     rgb = np.random.default_rng(0).integers(0, 255, (640, 480, 3), dtype=np.uint8)  # portrait: taller than wide
     depth = np.arange(256 * 192, dtype=np.float32).reshape(256, 192)
-    stream.emit(rgb, depth, fake_record3d.Intrinsics(500.0, 501.0, 240.0, 320.0))
+    stream.emit(rgb, depth, fake_record3d.IntrinsicMatrixCoeffs(500.0, 501.0, 240.0, 320.0))
     frame = camera.read(timeout=1.0)
     np.testing.assert_array_equal(frame.rgb, to_landscape_rgb(rgb, portrait=True))
     assert frame.rgb.shape == (480, 640, 3) and frame.depth.shape == (192, 256)
     # the depth turns with its image: the portrait's bottom-left corner becomes the top-left
     assert frame.depth[0, 0] == depth[-1, 0] and frame.depth[0, -1] == depth[0, 0]
-    # K follows the rotation: a portrait pixel (u, v) lands at (h - 1 - v, u)
+    # K (get_intrinsic_mat: the RGB image's fx, fy, tx, ty) follows the rotation: (u, v) lands at (h - 1 - v, u)
     k = frame.intrinsics
     assert (k[0, 0], k[1, 1]) == (501.0, 500.0) and (k[0, 2], k[1, 2]) == (640 - 1 - 320.0, 240.0)
 
 
+def test_frames_are_copied_in_the_callback_so_reused_buffers_do_not_tear_them(phone):
+    camera, stream = phone
+    a, b = np.full((480, 640, 3), 10, np.uint8), np.full((480, 640, 3), 200, np.uint8)
+    stream.emit(a, np.ones((192, 256), np.float32))
+    stream.overwrite(b, np.full((192, 256), 2.0, np.float32))  # the library writes the next frame in place
+    frame = camera.read(timeout=1.0)
+    assert int(frame.rgb.max()) == 10 and float(frame.depth.max()) == 1.0  # what the callback saw, whole
+    stream.emit(b, np.full((192, 256), 2.0, np.float32))
+    assert int(camera.read(timeout=1.0).rgb.min()) == 200 and int(frame.rgb.max()) == 10
+    with pytest.raises(CameraLost, match="no frame"):
+        camera.read(timeout=0.05)  # each frame is handed out once
+
+
 def test_landscape_phones_pass_through_and_any_depth_size_is_kept(phone):
     camera, stream = phone
-    rgb = np.zeros((720, 960, 3), np.uint8)
-    stream.emit(rgb, np.ones((144, 192), np.float32))
+    stream.emit(np.zeros((720, 960, 3), np.uint8), np.ones((144, 192), np.float32))
     frame = camera.read(timeout=1.0)
     assert frame.rgb.shape == (720, 960, 3) and frame.depth.shape == (144, 192)
 
 
-def test_a_silent_or_stopped_phone_is_a_lost_camera(phone):
+def test_a_silent_or_unplugged_phone_is_a_lost_camera(phone):
     camera, stream = phone
     with pytest.raises(CameraLost, match="no frame"):
         camera.read(timeout=0.05)
     stream.stop()
-    with pytest.raises(CameraLost, match="stopped"):
+    with pytest.raises(CameraLost, match="unplugged"):
         camera.read(timeout=0.05)
+
+
+def test_the_first_frame_may_arrive_inside_connect(monkeypatch):
+    monkeypatch.setitem(sys.modules, "record3d", fake_record3d.module())
+    monkeypatch.setattr(fake_record3d.Record3DStream, "frame_on_connect",
+                        (np.zeros((480, 640, 3), np.uint8), np.ones((192, 256), np.float32)))  # fmt: skip
+    camera = Record3DCamera(0)
+    assert fake_record3d.Record3DStream.last.thread_exceptions == []
+    assert camera.read(timeout=0.5).rgb.shape == (480, 640, 3)
+
+
+def test_a_failed_connect_or_the_front_camera_is_refused(monkeypatch):
+    monkeypatch.setitem(sys.modules, "record3d", fake_record3d.module())
+    monkeypatch.setattr(fake_record3d.Record3DStream, "connect_result", False)
+    with pytest.raises(CameraLost, match="could not connect to the iPhone fake-iphone"):
+        Record3DCamera(0)
+    monkeypatch.setattr(fake_record3d.Record3DStream, "connect_result", True)
+    monkeypatch.setattr(fake_record3d.Record3DStream, "device_type", fake_record3d.DEVICE_TYPE_TRUEDEPTH)
+    camera = Record3DCamera(0)
+    stream = fake_record3d.Record3DStream.last
+    stream.emit(np.zeros((480, 640, 3), np.uint8), np.ones((192, 256), np.float32))
+    with pytest.raises(CameraLost, match="TrueDepth"):
+        camera.read(timeout=0.5)
+    assert stream.thread_exceptions == []
 
 
 def test_no_phone_connected(monkeypatch):
@@ -161,6 +297,28 @@ def test_no_phone_connected(monkeypatch):
     monkeypatch.setattr(fake_record3d.Record3DStream, "devices", [])
     with pytest.raises(CameraLost, match="no iPhone"):
         Record3DCamera(0)
+
+
+def test_a_phone_unplugged_mid_episode_ends_it_and_the_robot_holds(stretch, phone):
+    camera, stream = phone
+    kin = StretchKinematics()
+    assert stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 10.0).reached
+    loop = ControlLoop(stretch, camera, StillPolicy(), MotionPlanner(kin, "landscape", 0.5), kin)
+    step = loop.step
+    frame = (np.zeros((480, 640, 3), np.uint8), np.ones((192, 256), np.float32))
+
+    def streaming_step(i, recorder=None):
+        if i < 2:
+            stream.emit(*frame)
+        else:
+            stream.stop()  # the cable comes out
+        return step(i, recorder)
+
+    loop.step = streaming_step
+    log = stretch.robot.world.log
+    result = loop.run_episode(0)
+    assert result.end_reason == "camera_lost" and result.steps == 2 and "unplugged" in result.message
+    assert log[-1] == ("robot", "push_command") and ("base", "translate_by", 0.0) in log[-8:]  # held
 
 
 # ---------------------------------------------------------------- robot-server run
@@ -201,6 +359,24 @@ def test_robot_server_run_drives_the_simulated_stretch(checkpoint, tmp_path):
     assert "| start | success |" in out.stdout and "| 4 |" in out.stdout and "| 5 |" in out.stdout
     assert {p.name for p in tmp_path.glob("episode_*")} >= {"episode_000.r3d", "episode_000.json", "episode_001.r3d"}
     assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 2
+
+
+def test_robot_server_run_drives_the_stretch_through_stretch_body(checkpoint, tmp_path):
+    """``robot-server run robot=stretch camera=replay`` with the fake stretch_body importable as the real one."""
+    rec = synthetic.make_recording(tmp_path / "replay.r3d", n_frames=6)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "tests"), str(ROOT / "tests" / "fakes" / "site")])}
+    out = subprocess.run(
+        [sys.executable, "-m", "robot_server.cli", "run", f"policy={checkpoint}", "robot=stretch", "camera=replay",
+         f"camera_file={rec.path}", "task=drawer_open", "episodes=1", "safety.max_steps=3", f"log_dir={tmp_path / 'log'}"],
+        capture_output=True, text=True, cwd=ROOT, timeout=300, env=env, input="n\n",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["robot"] == "stretch" and summary["episodes"] == 1 and summary["end_reasons"] == ["max_steps"]
+    episode = json.loads((tmp_path / "log" / "episode_000.json").read_text())
+    moves = [step for step in episode["steps"] if step["targets"] is not None]
+    assert len(episode["steps"]) == 3 and moves and all(step["reached"] for step in moves)
+    assert "success? [y/N]" in out.stdout  # the operator judges a real episode
 
 
 def test_keyboard_commands(checkpoint, tmp_path):

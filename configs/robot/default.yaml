@@ -3,13 +3,13 @@ defaults:
   - _self_
 
 policy: ???             # a policy-train checkpoint (best.pt / last.pt)
-robot: sim              # sim: the MuJoCo Stretch of `sim` | stretch: the real robot through stretch_body
-camera: auto            # auto (sim: the wrist render, stretch: record3d) | record3d | replay (camera_file)
+robot: sim              # robot_server.registry: sim (the MuJoCo Stretch of `sim`) | stretch (stretch_body)
+camera: auto            # auto (sim: the wrist render, stretch: record3d) | sim | record3d | replay (camera_file)
 camera_file: null       # the .r3d played back when camera=replay
 camera_device: 0        # record3d: index of the connected iPhone
 task: drawer_open       # sim task (sim-stick tasks lists them); with the real robot: a label for the logs
 seed: null              # sim scene seed; null: the scene the policy's demonstrations were recorded in
-episodes: 10            # one per evaluation start, cycling through sim.robot_env.EVAL_STARTS
+episodes: 10            # cycling through the robot's starts (sim: sim.robot_env.EVAL_STARTS; stretch: start_offsets)
 first_start: 0
 interactive: false      # true: keyboard commands (home, start I, step, run N, stop, status, quit)
 gripper_threshold: null # null: the checkpoint's
@@ -38,9 +38,15 @@ safety:                 # robot_server.safety.SafetyConfig
   max_rejected_in_a_row: 3
   move_timeout_s: 5.0
 
-stretch:                # robot=stretch only
+stretch:                # robot=stretch only (robot_server.backends.stretch.StretchBodyConfig)
   home: {lift: 0.8, arm: 0.05, wrist_yaw: 0.0, wrist_pitch: 0.0, wrist_roll: 0.0, gripper: 0.3}
-  gripper_open_pct: 50.0
+  start_offsets: [[0.0, 0.0]]  # episode starts: [lateral m (base), height m (lift)] from home, cycled
+  gripper_closed_pct: -35.0    # stretch_gripper pct of "closed" (the original's tight squeeze); open = 0.3 rad
+  tolerance:                   # arrival: metres (base, lift, arm), radians (wrist); the pitch sags under the phone
+    position_m: 0.008
+    angle_rad: 0.03
+    per_joint: {wrist_pitch: 0.1}
+  release_on_close: false      # true: stretch_body's stop() turns the gripper's torque off (drops what it holds)
 
 record: true            # write every episode (.r3d + .json) under log_dir
 log_dir: runs/robot/${now:%Y-%m-%d_%H-%M-%S}

@@ -1,35 +1,71 @@
-"""The real Stretch through Hello Robot's ``stretch_body`` (no ROS), as a ``Robot``.
+"""The real Stretch 2/3 (SE3, DW3 wrist, SG3 gripper) through Hello Robot's ``stretch_body`` (no ROS), as a
+``Robot`` (``robot=stretch``). Written against ``hello-robot-stretch-body==0.7.31``; the names used here are
+checked against that wheel by ``tests/test_robot_conformance.py``.
 
-Units follow ``StretchJointState``: metres for lift and arm, radians for the wrist, the SG3 finger angle
-for the gripper (converted to ``stretch_gripper``'s percent scale), and ``base_x``: the base's signed
-travel along its forward axis since ``startup``, read from odometry and commanded with
-``base.translate_by(target - current)`` (the original drove an unsigned distance, so backward steps went
-forward). ``home`` moves lift, arm, wrist and gripper only: it never drives the base, and it is not
-stretch_body's calibration homing (run ``stretch_robot_home.py`` once after power-up for that).
+What stretch_body really does, and what this backend does about it:
+
+- Status is refreshed by ``Robot.startup()``'s background threads (25 Hz base/lift/arm/pimu, 15 Hz the
+  Dynamixel wrist and gripper); ``Robot.pull_status()`` is a no-op. So a move has arrived only when every
+  commanded joint shows ``settle_readings`` fresh readings (status ``timestamp_pc`` after the command) that
+  are stopped (the steppers' motion-generator flag ``is_mg_moving``; a Dynamixel's ``vel`` under
+  ``stall_min_vel``) and within that joint's tolerance.
+- Lift, arm and base commands queue until ``push_command()``; ``end_of_arm.move_to`` goes to the servo at
+  once. ``base.translate_by(d)`` is incremental and signed; ``translate_by(0.0)`` stops the base.
+- The gripper is commanded in stretch_body's percent scale through the robot's own
+  ``gripper_conversion`` (finger angle <-> pct); "closed" squeezes at ``gripper_closed_pct`` (-35, the
+  original Dobb-E's "tight"), "open" is ``GRIPPER_OPEN`` (0.3 rad, ~80 pct, the Stick's opening).
+- The wrist pitch is current-controlled without an integral term and sags under the phone: its tolerance
+  is wide (0.1 rad, stretch_body's own ``distance_tol`` for it) and, while it sits within it, the pitch
+  reported is the commanded one, so the sag does not add up step after step (the original's "pitch drift").
+- ``move_to`` on an un-homed joint only logs a warning, so an un-homed robot is refused at start with the
+  command that homes it. The run-stop (``pimu.status['runstop_event']``) is read on every ``joints()`` and
+  while waiting: it raises ``RobotStopped``, so the episode ends and nothing resumes when it is released.
+- ``Robot.stop()`` turns the torque off on the wrist yaw and the gripper (``disable_torque_on_stop``), which
+  drops a held object: ``close()`` keeps their torque unless ``release_on_close``.
+
+``base_x`` is the base's signed travel along its forward axis since ``startup``, from odometry. ``home``
+moves lift, arm, wrist and gripper only, never the base; it is not stretch_body's homing (run
+``stretch_robot_home.py`` once after power-up for that).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from hardware.stretch import GRIPPER_RANGE, HOME, ArrivalTolerance, MoveResult, StretchJointState, arrived
+from hardware.stretch import (
+    GRIPPER_RANGE,
+    HOME,
+    PRISMATIC_COMMANDS,
+    WRIST_COMMANDS,
+    ArrivalTolerance,
+    MoveResult,
+    StretchJointState,
+    command_values,
+    within,
+)
 
-from ..interfaces import hardware_module
+from ..interfaces import RobotStopped, hardware_module
 from ..registry import RobotSetup
 
-WRIST_JOINTS = ("wrist_yaw", "wrist_pitch", "wrist_roll")
 GRIPPER_JOINT = "stretch_gripper"
-TOLERANCE = ArrivalTolerance(position_m=0.005, angle_rad=0.03, still=1e-3)  # still: per status poll
+HOME_COMMAND = "stretch_robot_home.py"
+# Per joint (m, rad): stretch_body's own SE3 ``distance_tol`` for the arm (0.008 m) and the wrist pitch
+# (0.1 rad); yaw and roll carry the phone on a P-only loop, so 0.03 rad rather than their 0.015.
+TOLERANCE = ArrivalTolerance(position_m=0.008, angle_rad=0.03, per_joint={"wrist_pitch": 0.1})
+STILL_VEL = 0.1  # rad/s: a Dynamixel below this is stopped (robot_params_SE3.py 'stall_min_vel')
 
 
 @dataclass(frozen=True)
 class StretchBodyConfig:
     home: StretchJointState = HOME  # operator-set per home
-    gripper_open_pct: float = 50.0  # stretch_gripper position at the SG3's fully-open finger angle
-    poll_s: float = 0.02
     # episode starts: (lateral m via the base, height m via the lift) offsets from ``home``
     start_offsets: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+    gripper_closed_pct: float = -35.0  # the squeeze for any closing command (the original's "tight")
+    tolerance: ArrivalTolerance = field(default_factory=lambda: TOLERANCE)
+    settle_readings: int = 2  # fresh, stopped, in-tolerance status readings that make a move arrive
+    poll_s: float = 0.01  # how often the wait looks at the status the threads refresh
+    release_on_close: bool = False  # True: stretch_body's stop() drops the torque of wrist yaw and gripper
 
 
 def make_robot(cfg: dict) -> RobotSetup:
@@ -37,13 +73,18 @@ def make_robot(cfg: dict) -> RobotSetup:
     section = dict(cfg.get("stretch") or {})
     home = StretchJointState(base_x=0.0, **dict(section.get("home") or {}))
     offsets = tuple((float(a), float(b)) for a, b in section.get("start_offsets") or ((0.0, 0.0),))
-    config = StretchBodyConfig(home=home, gripper_open_pct=float(section.get("gripper_open_pct", 50.0)),
-                               start_offsets=offsets)  # fmt: skip
+    tol = dict(section.get("tolerance") or {})
+    tolerance = ArrivalTolerance(position_m=float(tol.get("position_m", TOLERANCE.position_m)),
+                                 angle_rad=float(tol.get("angle_rad", TOLERANCE.angle_rad)),
+                                 per_joint={**TOLERANCE.per_joint, **dict(tol.get("per_joint") or {})})  # fmt: skip
+    config = StretchBodyConfig(home=home, start_offsets=offsets, tolerance=tolerance,
+                               gripper_closed_pct=float(section.get("gripper_closed_pct", -35.0)),
+                               release_on_close=bool(section.get("release_on_close", False)))  # fmt: skip
     return RobotSetup(StretchBodyRobot(config), default_camera="record3d")
 
 
 class StretchBodyRobot:
-    """``stretch_body.robot.Robot`` behind the loop's interface; pass ``robot=`` to reuse a started one."""
+    """``stretch_body.robot.Robot`` behind the loop's interface; pass ``robot=`` to use one already started."""
 
     def __init__(self, config: StretchBodyConfig = StretchBodyConfig(), robot: object | None = None):
         self.config = config
@@ -52,43 +93,67 @@ class StretchBodyRobot:
                                            "the robot's computer (pip install hello-robot-stretch-body)")  # fmt: skip
             robot = robot_module.Robot()
             if not robot.startup():
-                raise RuntimeError("stretch_body: robot startup failed (is another process using the robot?)")
-        if hasattr(robot, "is_calibrated") and not robot.is_calibrated():
-            raise RuntimeError("the Stretch is not homed: run stretch_robot_home.py first")
+                raise RobotStopped("stretch_body: robot startup failed (another process may hold the robot: "
+                                   "stretch_free_robot_process.py frees it)")  # fmt: skip
         self.robot = robot
-        self._base_origin = self._odometry_x()
+        if not robot.is_homed():
+            robot.stop()
+            raise RobotStopped(f"the Stretch is not homed (stretch_body ignores moves until it is): run "
+                               f"{HOME_COMMAND}, then start again")  # fmt: skip
+        self._gripper = robot.end_of_arm.get_joint(GRIPPER_JOINT)
+        self._base_origin = float(robot.base.status["x"])
+        self._commanded_pitch: float | None = None
 
     # -- reading
-    def _odometry_x(self) -> float:
-        self.robot.pull_status()
-        return float(self.robot.base.status["x"])
+    def _check_runstop(self) -> None:
+        if self.robot.pimu.status["runstop_event"]:
+            raise RobotStopped("the run-stop is on: the robot stopped and the episode ended; release the run-stop "
+                               "(press the glowing button) and start a new episode")  # fmt: skip
 
     def joints(self) -> StretchJointState:
-        r = self.robot
-        r.pull_status()
-        eoa = r.end_of_arm
+        """The 7 quantities as the status threads last read them; raises ``RobotStopped`` on a run-stop."""
+        self._check_runstop()
+        return self._read()
+
+    def _read(self) -> StretchJointState:
+        r, eoa = self.robot, self.robot.end_of_arm
         return StretchJointState(
             base_x=float(r.base.status["x"]) - self._base_origin,
             lift=float(r.lift.status["pos"]),
             arm=float(r.arm.status["pos"]),
             wrist_yaw=float(eoa.get_joint("wrist_yaw").status["pos"]),
-            wrist_pitch=float(eoa.get_joint("wrist_pitch").status["pos"]),
+            wrist_pitch=self._reported_pitch(float(eoa.get_joint("wrist_pitch").status["pos"])),
             wrist_roll=float(eoa.get_joint("wrist_roll").status["pos"]),
-            gripper=self._pct_to_angle(float(eoa.get_joint(GRIPPER_JOINT).status["pos_pct"])),
+            gripper=self.pct_to_angle(float(self._gripper.status["pos_pct"])),
         )
 
-    def _angle_to_pct(self, angle: float) -> float:
-        return angle / GRIPPER_RANGE[1] * self.config.gripper_open_pct
+    def _reported_pitch(self, measured: float) -> float:
+        """The commanded pitch while the measured one sags within tolerance of it, else the measured."""
+        commanded = self._commanded_pitch
+        if commanded is not None and within("wrist_pitch", commanded, measured, self.config.tolerance):
+            return commanded
+        return measured
 
-    def _pct_to_angle(self, pct: float) -> float:
-        return pct / self.config.gripper_open_pct * GRIPPER_RANGE[1]
+    def angle_to_pct(self, angle: float) -> float:
+        """Finger angle (rad) -> stretch_gripper pct; closing commands squeeze at ``gripper_closed_pct``."""
+        if angle < GRIPPER_RANGE[0]:
+            return self.config.gripper_closed_pct
+        pct = float(self._gripper.gripper_conversion.finger_to_robotis(angle))
+        return min(pct, float(self._gripper.pct_max_open))
+
+    def pct_to_angle(self, pct: float) -> float:
+        return float(self._gripper.gripper_conversion.robotis_to_finger(pct))
 
     # -- moving
     def command(self, targets: dict[str, float], timeout: float) -> MoveResult:
-        unknown = set(targets) - set(StretchJointState().as_dict())
-        if unknown:
-            raise KeyError(f"unknown Stretch command(s) {sorted(unknown)}")
-        now = self.joints()
+        targets = command_values(targets)
+        self._check_runstop()
+        now = self._read()
+        t_command = time.time()  # stretch_body stamps status with time.time()
+        self._send(targets, now)
+        return self._wait(targets, t_command, timeout)
+
+    def _send(self, targets: dict[str, float], now: StretchJointState) -> None:
         r = self.robot
         if "base_x" in targets:
             r.base.translate_by(float(targets["base_x"]) - now.base_x)  # signed: negative drives backwards
@@ -96,35 +161,62 @@ class StretchBodyRobot:
             r.lift.move_to(float(targets["lift"]))
         if "arm" in targets:
             r.arm.move_to(float(targets["arm"]))
-        for name in WRIST_JOINTS:
+        for name in WRIST_COMMANDS:  # Dynamixel moves go out now, not on push_command
             if name in targets:
                 r.end_of_arm.move_to(name, float(targets[name]))
+        if "wrist_pitch" in targets:
+            self._commanded_pitch = float(targets["wrist_pitch"])
         if "gripper" in targets:
-            r.end_of_arm.move_to(GRIPPER_JOINT, self._angle_to_pct(float(targets["gripper"])))
+            r.end_of_arm.move_to(GRIPPER_JOINT, self.angle_to_pct(float(targets["gripper"])))
         r.push_command()
-        return self._wait(targets, timeout)
 
-    def _wait(self, targets: dict[str, float], timeout: float) -> MoveResult:
+    def _wait(self, targets: dict[str, float], t_command: float, timeout: float) -> MoveResult:
         t0 = time.monotonic()
-        previous = self.joints()
+        settled = {name: 0 for name in targets}
+        last_stamp = {name: t_command for name in targets}
         while True:
+            self._check_runstop()
+            now = self._read()
+            for name, target in targets.items():
+                stamp = self._stamp(name)
+                if stamp > last_stamp[name]:  # a reading the status thread made after the last one counted
+                    last_stamp[name] = stamp
+                    ok = not self._moving(name) and within(name, target, getattr(now, name), self.config.tolerance)
+                    settled[name] = settled[name] + 1 if ok else 0
+            pending = tuple(name for name, n in settled.items() if n < self.config.settle_readings)
+            elapsed = time.monotonic() - t0
+            if not pending or elapsed > timeout:
+                return MoveResult(not pending, elapsed, now, pending)
             time.sleep(self.config.poll_s)
-            now = self.joints()
-            if all(arrived(name, value, getattr(now, name), getattr(previous, name), TOLERANCE)
-                   for name, value in targets.items()):  # fmt: skip
-                return MoveResult(True, time.monotonic() - t0, now)
-            if time.monotonic() - t0 > timeout:
-                return MoveResult(False, time.monotonic() - t0, now)
-            previous = now
+
+    def _joint_status(self, name: str) -> dict:
+        r = self.robot
+        if name == "base_x":
+            return r.base.status
+        if name in ("lift", "arm"):
+            return getattr(r, name).status
+        return r.end_of_arm.get_joint(GRIPPER_JOINT if name == "gripper" else name).status
+
+    def _stamp(self, name: str) -> float:
+        return float(self._joint_status(name)["timestamp_pc"])
+
+    def _moving(self, name: str) -> bool:
+        r = self.robot
+        if name == "base_x":
+            return bool(r.base.left_wheel.status["is_mg_moving"] or r.base.right_wheel.status["is_mg_moving"])
+        if name in PRISMATIC_COMMANDS:
+            return bool(getattr(r, name).motor.status["is_mg_moving"])
+        return abs(float(self._joint_status(name)["vel"])) >= STILL_VEL
 
     def hold(self) -> None:
-        """Every joint told to stay where it is now (the gripper keeps its command, so a grasp holds)."""
-        now = self.joints()
+        """Every joint told to stay where it is (the gripper keeps its command, so a grasp holds). Never
+        raises on a run-stop: stretch_body ignores the commands then, and the robot is already still."""
+        now = self._read()
         r = self.robot
         r.base.translate_by(0.0)
         r.lift.move_to(now.lift)
         r.arm.move_to(now.arm)
-        for name in WRIST_JOINTS:
+        for name in WRIST_COMMANDS:
             r.end_of_arm.move_to(name, getattr(now, name))
         r.push_command()
 
@@ -140,11 +232,15 @@ class StretchBodyRobot:
     def start(self, i: int) -> None:
         """Home pose offset by start i: lateral by driving the base, height by the lift."""
         lateral, height = self.config.start_offsets[i % self.num_starts]
-        h = self.config.home
-        self.command({"base_x": h.base_x + lateral, "lift": h.lift + height, "arm": h.arm, "wrist_yaw": h.wrist_yaw,
-                      "wrist_pitch": h.wrist_pitch, "wrist_roll": h.wrist_roll, "gripper": h.gripper},
-                     timeout=20.0)  # fmt: skip
+        targets = {**self.config.home.as_dict(), "base_x": self.config.home.base_x + lateral,
+                   "lift": self.config.home.lift + height}  # fmt: skip
+        self.command(targets, timeout=20.0)
 
     def close(self) -> None:
+        """Hold, then release stretch_body (its threads and ports). The gripper and wrist yaw keep their
+        torque, and so what they hold, unless ``release_on_close``."""
         self.hold()
+        if not self.config.release_on_close:
+            for name in ("wrist_yaw", GRIPPER_JOINT):
+                self.robot.end_of_arm.get_joint(name).params["disable_torque_on_stop"] = 0
         self.robot.stop()

@@ -1,15 +1,29 @@
-"""The iPhone on the wrist, streamed over USB by the Record3D app through the ``record3d`` package.
+"""The iPhone on the wrist, streamed over USB by the Record3D app through the ``record3d`` package
+(``camera=record3d``). Written against ``record3d==1.4.1``; the names used here are checked against that
+wheel by ``tests/test_robot_conformance.py``.
 
-Frames are turned into the training orientation exactly as ``stick_data`` turns recordings: portrait
-phones rotated 90 degrees clockwise (RGB, depth and K alike, with the ``stick_data.image`` functions the
-recording reader uses), any depth size kept (``policy.preprocess`` resizes it to 192x256 as the
-converter did). The original assumed portrait phones and broke on landscape ones.
+What the library does, and what this camera does about it:
+
+- ``on_new_frame`` / ``on_stream_stopped`` run on the library's C++ thread with nothing around them to
+  catch an exception (one there ends the process), and the library reuses its frame buffers. So the
+  state they touch exists before they are attached, and ``on_new_frame`` copies RGB, depth and the
+  intrinsics under a lock and never raises; ``read`` hands out those copies.
+- ``connect(device)`` returns False when it fails: that is an error here, not a silent black stream.
+- ``get_intrinsic_mat()`` gives fx, fy, tx, ty of the RGB image as streamed (the author's statement in
+  marek-simonik/record3d#18 and #108), so K needs no scaling for the RGB frame; it turns with the frame.
+- ``get_device_type()`` is 0 for the front TrueDepth camera (the official demo mirrors those frames) and 1
+  for the back LiDAR camera. Dobb-E's phone looks forward through the back camera, so TrueDepth is refused.
+
+Frames are turned into the training orientation exactly as ``stick_data`` turns recordings: portrait phones
+rotated 90 degrees clockwise (RGB, depth and K alike, with the ``stick_data.image`` functions the recording
+reader uses); any depth size is kept (``policy.preprocess`` resizes it as the converter did).
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -17,68 +31,112 @@ from stick_data.image import to_landscape_intrinsics, to_landscape_plane, to_lan
 
 from ..interfaces import CameraFrame, CameraLost, hardware_module
 
+DEVICE_TYPE_TRUEDEPTH, DEVICE_TYPE_LIDAR = 0, 1  # record3d's demo: DEVICE_TYPE__TRUEDEPTH / DEVICE_TYPE__LIDAR
+INSTALL = "the record3d package (pip install record3d) and the Record3D app streaming over USB"
+
 
 def make_camera(cfg: dict, setup: object) -> Record3DCamera:
     """``camera=record3d``: the iPhone ``camera_device`` (index among the connected ones)."""
     return Record3DCamera(int(cfg.get("camera_device", 0)))
 
 
+@dataclass(frozen=True)
+class _Frame:
+    rgb: np.ndarray
+    depth: np.ndarray
+    k: np.ndarray | None
+    stamp: float
+
+
 class Record3DCamera:
-    """``Record3DStream`` with a frame event; ``read`` waits for a frame newer than the last one."""
+    """``Record3DStream`` with frames copied in its callback; ``read`` waits for a frame newer than the last."""
 
     def __init__(self, device_index: int = 0, stream: object | None = None, devices: list | None = None):
+        self._lock = threading.Lock()
+        self._event = threading.Event()
+        self._frame: _Frame | None = None
+        self._stopped = False
+        self._error: str | None = None
+        self._served = 0.0  # stamp of the last frame ``read`` returned
         if stream is None:
-            record3d = hardware_module("record3d", "camera=record3d", "the record3d package (pip install record3d) "
-                                       "and the Record3D app streaming over USB")  # fmt: skip
+            record3d = hardware_module("record3d", "camera=record3d", INSTALL)
             devices = record3d.Record3DStream.get_connected_devices() if devices is None else devices
             if not devices:
                 raise CameraLost("no iPhone found: connect it by USB and start USB streaming in Record3D")
             if not 0 <= device_index < len(devices):
                 raise CameraLost(f"device index {device_index} out of range: {len(devices)} device(s) connected")
             stream = record3d.Record3DStream()
-            stream.on_new_frame = self._on_new_frame
-            stream.on_stream_stopped = self._on_stream_stopped
-            stream.connect(devices[device_index])
+            self._attach(stream)
+            device = devices[device_index]
+            if not stream.connect(device):
+                raise CameraLost(f"could not connect to the iPhone {getattr(device, 'udid', device_index)!s}: is "
+                                 "Record3D open with USB streaming on, and no other program streaming from it?")  # fmt: skip
         else:
-            stream.on_new_frame = self._on_new_frame
-            stream.on_stream_stopped = self._on_stream_stopped
+            self._attach(stream)
         self.stream = stream
-        self._event = threading.Event()
-        self._stopped = False
-        self._stamp = 0.0
 
-    def _on_new_frame(self) -> None:  # called on the library's thread
-        self._stamp = time.monotonic()
+    def _attach(self, stream: object) -> None:
+        self.stream = stream
+        stream.on_new_frame = self._on_new_frame
+        stream.on_stream_stopped = self._on_stream_stopped
+
+    # -- the library's thread: never raise here
+    def _on_new_frame(self) -> None:
+        try:
+            frame = self._copy_frame()
+        except Exception as e:  # an exception on the C++ thread would end the process
+            with self._lock:
+                self._error = f"{type(e).__name__}: {e}"
+            self._event.set()
+            return
+        with self._lock:
+            self._frame = frame
         self._event.set()
+
+    def _copy_frame(self) -> _Frame:
+        stamp = time.monotonic()
+        if self.stream.get_device_type() == DEVICE_TYPE_TRUEDEPTH:
+            raise ValueError("the stream comes from the front (TrueDepth) camera: switch Record3D to the back "
+                             "LiDAR camera, which is the one that looks past the gripper")  # fmt: skip
+        rgb = np.array(self.stream.get_rgb_frame(), dtype=np.uint8, copy=True)
+        depth = np.array(self.stream.get_depth_frame(), dtype=np.float32, copy=True)
+        c = self.stream.get_intrinsic_mat()
+        k = np.array([[float(c.fx), 0.0, float(c.tx)], [0.0, float(c.fy), float(c.ty)], [0.0, 0.0, 1.0]])
+        return _Frame(rgb, depth, k, stamp)
 
     def _on_stream_stopped(self) -> None:
-        self._stopped = True
+        with self._lock:
+            self._stopped = True
         self._event.set()
 
+    # -- the loop's thread
     def read(self, timeout: float) -> CameraFrame:
-        if not self._event.wait(timeout):
-            raise CameraLost(f"no frame from the iPhone for {timeout:.2f} s")
-        self._event.clear()
-        if self._stopped:
-            raise CameraLost("the Record3D stream stopped")
-        stamp = self._stamp
-        rgb = np.asarray(self.stream.get_rgb_frame(), dtype=np.uint8)
-        depth = np.asarray(self.stream.get_depth_frame(), dtype=np.float32)
+        deadline = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                frame, stopped, error = self._frame, self._stopped, self._error
+                self._error = None
+            if stopped:
+                raise CameraLost("the Record3D stream stopped: the iPhone was unplugged, locked, or the app "
+                                 "stopped streaming; the robot holds")  # fmt: skip
+            if error is not None:
+                raise CameraLost(f"bad frame from the iPhone: {error}")
+            if frame is not None and frame.stamp > self._served:
+                self._served = frame.stamp
+                return self._landscape(frame)
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._event.wait(left):
+                raise CameraLost(f"no frame from the iPhone for {timeout:.2f} s")
+            self._event.clear()
+
+    @staticmethod
+    def _landscape(frame: _Frame) -> CameraFrame:
+        rgb, depth = frame.rgb, frame.depth
         if rgb.ndim != 3 or rgb.shape[2] != 3 or depth.ndim != 2:
             raise CameraLost(f"unexpected stream shapes rgb {rgb.shape}, depth {depth.shape}")
         portrait = rgb.shape[0] > rgb.shape[1]
-        k = self._intrinsics(rgb.shape[0], portrait)
-        return CameraFrame(to_landscape_rgb(rgb, portrait), to_landscape_plane(depth, portrait), stamp, k)
-
-    def _intrinsics(self, height: int, portrait: bool) -> np.ndarray | None:
-        try:
-            c = self.stream.get_intrinsic_mat_coeffs()
-        except AttributeError:
-            return None
-        k = np.array([[float(c.fx), 0.0, float(c.tx)], [0.0, float(c.fy), float(c.ty)], [0.0, 0.0, 1.0]])
-        return to_landscape_intrinsics(k, height, portrait)
+        k = to_landscape_intrinsics(frame.k, rgb.shape[0], portrait) if frame.k is not None else None
+        return CameraFrame(to_landscape_rgb(rgb, portrait), to_landscape_plane(depth, portrait), frame.stamp, k)
 
     def close(self) -> None:
-        disconnect = getattr(self.stream, "disconnect", None)
-        if disconnect is not None:
-            disconnect()
+        self.stream.disconnect()
