@@ -34,6 +34,7 @@ from . import __version__, image, pose
 from . import trajectory as layout
 from .atomic import replace_folder
 from .progress import progress_bar
+from .quarantine import is_quarantined, quarantine_folder
 from .r3d import FrameError, R3DError, R3DReader
 from .video import H264Writer, VideoSettings
 
@@ -219,6 +220,10 @@ def convert_recording(src: str | os.PathLike, options: ConvertOptions) -> Conver
             raise ConversionError("file not found")
         final = output_folder(src, options)
         result.output = str(final)
+        if is_quarantined(options.out, final):  # set aside by `stick-data check --quarantine`: stays out
+            result.status = "skipped"
+            result.message = f"quarantined ({quarantine_folder(options.out, final)}; move it back to use it)"
+            return result
         if not options.overwrite and _is_up_to_date(final, src):
             result.status, result.message = "skipped", "already converted"
             result.frames = len(layout.Trajectory(final).labels()[1])

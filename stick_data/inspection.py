@@ -340,7 +340,8 @@ def check_frame_counts(counts: dict[str, int | None]) -> list[str]:
 @dataclass
 class TrajectoryCheck:
     folder: str
-    problems: list[str]
+    problems: list[str]  # the contract is broken: training cannot use the folder
+    suspicions: list[str] = field(default_factory=list)  # readable, but the demo looks wrong (stick_data.suspects)
 
     @property
     def good(self) -> bool:
@@ -382,16 +383,41 @@ class DatasetCheck:
     def bad(self) -> list[TrajectoryCheck]:
         return [t for t in self.trajectories if not t.good]
 
+    @property
+    def suspicious(self) -> list[TrajectoryCheck]:
+        return [t for t in self.trajectories if t.good and t.suspicions]
+
     def summary(self) -> str:
-        n, b = len(self.trajectories), len(self.bad)
-        return f"{n} trajectories: {n - b} good, {b} bad"
+        n, b, s = len(self.trajectories), len(self.bad), len(self.suspicious)
+        return f"{n} trajectories: {n - b - s} good, {b} bad, {s} suspicious"
 
 
-def check_dataset(root: str | Path, quick: bool = False, progress: bool = True) -> DatasetCheck:
-    """Check every trajectory under ``root``, finished or not (unfinished ones are bad)."""
+def check_dataset(root: str | Path, quick: bool = False, progress: bool = True, suspects: bool = True) -> DatasetCheck:
+    """Check every trajectory under ``root``, finished or not (unfinished ones are bad); then look
+    for suspicious demos among the good ones (``stick_data.suspects``)."""
     found = layout.find_trajectories(root, include_incomplete=True)
     bar = progress_bar(found, unit="traj", desc="check", disable=not progress, file=sys.stderr)
-    return DatasetCheck(str(root), [check_trajectory(t, quick) for t in bar])
+    checks = [check_trajectory(t, quick) for t in bar]
+    if suspects:
+        from .suspects import find_suspects  # it measures with this module's helpers
+
+        good = [layout.Trajectory(c.folder) for c in checks if c.good]
+        reasons = find_suspects(good, Path(root), quick=quick)
+        for c in checks:
+            c.suspicions = reasons.get(Path(c.folder), [])
+    return DatasetCheck(str(root), checks)
+
+
+def quarantine_flagged(result: DatasetCheck) -> list[tuple[str, Path]]:
+    """Move every suspicious demo, and every bad one that was completed, out of the dataset."""
+    from .quarantine import quarantine
+
+    moved = []
+    for t in result.trajectories:
+        complete = (Path(t.folder) / layout.COMPLETED).is_file()
+        if t.suspicions or (t.problems and complete):
+            moved.append((t.folder, quarantine(result.root, t.folder, t.problems + t.suspicions)))
+    return moved
 
 
 def run_check(args: argparse.Namespace) -> int:
@@ -399,7 +425,7 @@ def run_check(args: argparse.Namespace) -> int:
     if not root.is_dir():
         print(f"stick-data check: {root}: not a directory", file=sys.stderr)
         return 2
-    result = check_dataset(root, quick=args.quick)
+    result = check_dataset(root, quick=args.quick, suspects=not args.no_suspects)
     if not result.trajectories:
         print(f"stick-data check: no trajectories under {root} (expected <Task>/<Home>/<Env>/<recording>/)",
               file=sys.stderr)  # fmt: skip
@@ -409,15 +435,23 @@ def run_check(args: argparse.Namespace) -> int:
             "root": result.root,
             "total": len(result.trajectories),
             "bad": [asdict(t) for t in result.bad],
-            "good": [t.folder for t in result.trajectories if t.good],
+            "suspicious": [asdict(t) for t in result.suspicious],
+            "good": [t.folder for t in result.trajectories if t.good and not t.suspicions],
         }))  # fmt: skip
     else:
-        for t in result.bad:
+        for t in result.trajectories:
             name = Path(t.folder).relative_to(root)
-            for problem in t.problems:
-                print(f"BAD {name}: {problem}")
+            lines = [f"BAD {name}: {p}" for p in t.problems] + [f"SUSPECT {name}: {s}" for s in t.suspicions]
+            for line in lines:
+                print(line)
         print(result.summary())
-    return 0 if not result.bad else 1
+    if args.quarantine:
+        moved = quarantine_flagged(result)
+        for folder, target in moved:
+            print(f"quarantined {Path(folder).relative_to(root)} -> {target}", file=sys.stderr if args.json else sys.stdout)
+        print(f"{len(moved)} trajectories moved to {root / '.quarantine'}", file=sys.stderr if args.json else sys.stdout)
+    failed = result.bad or (args.strict and result.suspicious)
+    return 1 if failed else 0
 
 
 # ---------------------------------------------------------------- CLI
@@ -439,10 +473,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "check",
         help="validate every trajectory of a dataset",
         description="Validate every trajectory under ROOT (files present, video decodable at "
-        "256x256, depth/confidence shapes, labels, frame counts agree). Lists every problem of "
-        "each bad trajectory. Exit code 0 only if at least one trajectory was found and all are good.",
+        "256x256, depth/confidence shapes, labels, frame counts agree) and flag suspicious demos "
+        "(pose jumps, a gripper that never closes on a grasping task, too short or long, depth mostly "
+        "invalid, frozen video, a start far from the others). Lists every problem (BAD) and suspicion "
+        "(SUSPECT). Exit code 0 if at least one trajectory was found and none is bad (with --strict: "
+        "and none is suspicious).",
     )
     c.add_argument("root", type=Path, metavar="ROOT", help="dataset root (<Task>/<Home>/<Env>/<recording>/)")
     c.add_argument("--quick", action="store_true", help="only demux the videos instead of decoding every frame")
     c.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    c.add_argument("--no-suspects", action="store_true", help="only check the files, not whether the demos look right")
+    c.add_argument("--strict", action="store_true", help="exit code 1 for suspicious demos too")
+    c.add_argument("--quarantine", action="store_true",
+                   help="move suspicious demos and broken complete ones to ROOT/.quarantine/ (never deleted; "
+                        "`stick-data convert` does not bring them back)")  # fmt: skip
     c.set_defaults(handler=run_check)

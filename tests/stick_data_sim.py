@@ -28,12 +28,12 @@ def convert(paths: list[Path], root: Path, val: bool = False) -> None:
 
 @pytest.fixture(scope="session")
 def sim_dataset(tmp_path_factory) -> Path:
-    """A HoNY root with Drawer_Opening/Home1/Env1/{drawer_open_000,001} and Env1_val/drawer_open_000."""
+    """A HoNY root with Drawer_Opening/Home1/Env1/{drawer_open_000,001} and Env1_val/drawer_open_000;
+    the training recordings stay beside it, in ``<root>/../train``."""
     base = tmp_path_factory.mktemp("sim_dataset")
     train = record(base / "train", 2, seed=0)
     val = record(base / "val", 1, seed=1)
     convert(train, base / "ds")
     convert(val, base / "ds", val=True)
-    shutil.rmtree(base / "train")
     shutil.rmtree(base / "val")
     return base / "ds"

@@ -149,7 +149,7 @@ def test_check_passes_good_dataset(dataset, capsys, quick):
     assert run_cli("check", str(dataset[0]), *(["--quick"] if quick else [])) == 0
     out = capsys.readouterr().out
     assert "BAD" not in out
-    assert out.strip().splitlines()[-1] == "2 trajectories: 2 good, 0 bad"
+    assert out.strip().splitlines()[-1] == "2 trajectories: 2 good, 0 bad, 0 suspicious"
 
 
 def _truncate_depth(folder: Path) -> None:
@@ -203,7 +203,7 @@ def test_check_catches_damage(damaged, capsys, kind, quick):
     lines = capsys.readouterr().out.strip().splitlines()
     assert any(line.startswith("BAD Task/Home/Env/land: ") and expected in line for line in lines), lines
     assert not any("Env/port" in line for line in lines)
-    assert lines[-1] == "2 trajectories: 1 good, 1 bad"
+    assert lines[-1] == "2 trajectories: 1 good, 1 bad, 0 suspicious"
 
 
 def test_check_lists_every_problem_as_json(damaged, capsys):
