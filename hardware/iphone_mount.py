@@ -28,6 +28,18 @@ class IPhoneMount:
         return cls(parent_link, xyz, tuple(round(v, 7) for v in rpy_from_matrix(t[:3, :3])))
 
     @classmethod
+    def load(cls, path) -> IPhoneMount:
+        """The mount in a ``mount.json`` that ``robot-server calibrate-mount`` wrote (its ``"mount"`` entry)."""
+        import json
+        from pathlib import Path
+
+        try:
+            entry = json.loads(Path(path).read_text())["mount"]
+            return cls(str(entry["parent_link"]), tuple(map(float, entry["xyz"])), tuple(map(float, entry["rpy"])))
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise ValueError(f"{path}: not a calibrated mount file ({type(e).__name__}: {e})") from e
+
+    @classmethod
     def from_design(cls, design: MountDesign = DEFAULT_DESIGN) -> IPhoneMount:
         """Where the printed robot clamp (``hardware.parts``) puts the phone's camera."""
         t = camera_in_wrist(design)

@@ -83,7 +83,8 @@ def test_command_writes_the_calibrated_mount_and_urdf(tmp_path, capsys):
     assert rc == 0
     report = json.loads((out / "mount.json").read_text())
     true = DOBBE_MOUNT.transform() @ cm.mount_error(5.0, 2.0, seed=3)
-    written = IPhoneMount(report["mount"]["parent_link"], tuple(report["mount"]["xyz"]), tuple(report["mount"]["rpy"]))
+    written = IPhoneMount.load(out / "mount.json")
+    assert written.xyz == tuple(report["mount"]["xyz"])
     assert translation_mm(written.transform(), true) < 2.0
     assert angle_deg(written.rotation(), true[:3, :3]) < 0.5
     urdf = yourdfpy.URDF.load(str(out / "stretch_iphone.urdf"), build_scene_graph=False, load_meshes=False)
@@ -92,3 +93,39 @@ def test_command_writes_the_calibrated_mount_and_urdf(tmp_path, capsys):
     np.testing.assert_allclose(joint.origin, written.transform(), atol=1e-6)
     stdout = capsys.readouterr().out
     assert "calibrated mount: xyz" in stdout and "from the nominal mount" in stdout
+
+
+def test_a_broken_mount_file_is_one_clear_error(tmp_path):
+    bad = tmp_path / "mount.json"
+    bad.write_text('{"residual": {}}')
+    with pytest.raises(ValueError, match=r"mount.json: not a calibrated mount file \(KeyError"):
+        IPhoneMount.load(bad)
+
+
+def test_record3d_poses_are_the_streams_camera_to_world(monkeypatch):
+    """Record3DPoses against the record3d fake (names checked against the real wheel by the conformance test):
+    CameraPose's qx, qy, qz, qw, tx, ty, tz become the phone's camera-to-world matrix, read after a new frame."""
+    import sys
+
+    from fakes import record3d as fake_record3d
+
+    from robot_server.cameras.record3d import Record3DCamera
+
+    class PosedStream(fake_record3d.Record3DStream):
+        pose_to_report = fake_record3d.CameraPose()  # test control: what get_camera_pose() returns
+
+        def get_camera_pose(self):
+            return self.pose_to_report
+
+    module = fake_record3d.module()
+    module.Record3DStream = PosedStream
+    monkeypatch.setitem(sys.modules, "record3d", module)
+    camera = Record3DCamera(0)
+    stream = PosedStream.last
+    expected = pose.make_transform(pose.rotvec_to_matrix([0.2, -0.4, 0.9]), [0.1, -0.2, 0.3])
+    p = fake_record3d.CameraPose()
+    (p.tx, p.ty, p.tz), (p.qx, p.qy, p.qz, p.qw) = pose.matrix_to_xyz_quat(expected)
+    PosedStream.pose_to_report = p
+    stream.emit(np.zeros((480, 640, 3), np.uint8), np.ones((192, 256), np.float32))
+    np.testing.assert_allclose(cm.Record3DPoses(camera).read(1.0), expected, atol=1e-12)
+    camera.close()
