@@ -6,10 +6,12 @@ from __future__ import annotations
 import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -377,6 +379,62 @@ def test_robot_server_run_drives_the_stretch_through_stretch_body(checkpoint, tm
     moves = [step for step in episode["steps"] if step["targets"] is not None]
     assert len(episode["steps"]) == 3 and moves and all(step["reached"] for step in moves)
     assert "success? [y/N]" in out.stdout  # the operator judges a real episode
+
+
+def test_the_built_wheel_installs_and_runs_outside_the_source_tree(checkpoint, tmp_path):
+    """``pip install`` of the wheel (not editable) into a fresh environment, then the robot server from there:
+    configs come from the installed package, and the robot-side modules load no simulator."""
+    src = tmp_path / "src"  # the working tree's tracked files, so the build writes nothing into the checkout
+    files = subprocess.run(["git", "ls-files", "-z"], capture_output=True, cwd=ROOT, check=True).stdout.split(b"\0")
+    for name in filter(None, (f.decode() for f in files)):
+        if (ROOT / name).is_file():
+            (src / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, src / name)
+    wheels = tmp_path / "wheels"
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", str(src), "-w", str(wheels)], check=True,
+                   capture_output=True, timeout=300)  # fmt: skip
+    wheel = next(wheels.glob("dobbe_home-*.whl"))
+    with zipfile.ZipFile(wheel) as z:
+        assert {"configs/robot/default.yaml", "configs/finetune/cpu.yaml", "configs/pretrain/default.yaml"} <= set(
+            z.namelist()
+        )
+    env_dir = tmp_path / "env"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True, timeout=120)
+    python = env_dir / "bin" / "python"
+    site = subprocess.run([python, "-c", "import site; print(site.getsitepackages()[0])"], capture_output=True,
+                          text=True, check=True).stdout.strip()  # fmt: skip
+    # the dependencies (torch, mujoco, ...) from this environment's site-packages, without its editable finder
+    deps = [p for p in sys.path if p.endswith("site-packages")]
+    Path(site, "dobbe_deps.pth").write_text("\n".join(deps) + "\n")
+    subprocess.run([*pip, "--python", str(python), "install", "--no-deps", "--no-index", str(wheel)], check=True,
+                   capture_output=True, timeout=300)  # fmt: skip
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    where = subprocess.run([python, "-c", "import configs, robot_server; print(configs.config_dir('robot'), robot_server.__file__)"],
+                           capture_output=True, text=True, cwd=work, env=env, check=True).stdout.split()  # fmt: skip
+    assert all(p.startswith(site) for p in where), where  # the installed copy, not the checkout
+    modules = [
+        "robot_server.runner",
+        "robot_server.cli",
+        "robot_server.backends.stretch",
+        "robot_server.cameras.record3d",
+    ]
+    loaded = subprocess.run([python, "-c", f"import sys; [__import__(m) for m in {modules!r}]; "
+                             "print(sorted({m.split('.')[0] for m in sys.modules} & {'sim', 'mujoco'}))"],
+                            capture_output=True, text=True, cwd=work, env=env, check=True).stdout.strip()  # fmt: skip
+    assert loaded == "[]"
+    server = env_dir / "bin" / "robot-server"
+    urdf = subprocess.run([server, "urdf", "--out", "stretch.urdf"], capture_output=True, text=True, cwd=work, env=env)
+    assert urdf.returncode == 0, urdf.stderr[-2000:]
+    assert "joint_iphone" in (work / "stretch.urdf").read_text()
+    run = subprocess.run([server, "run", f"policy={checkpoint}", "robot=sim", "task=drawer_open", "episodes=1",
+                          "safety.max_steps=2", "rgb_size=[160,120]", "log_dir=log"],
+                         capture_output=True, text=True, cwd=work, env=env, timeout=300)  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    summary = json.loads(run.stdout.strip().splitlines()[-1])
+    assert summary["episodes"] == 1 and summary["steps"][0] >= 1 and (work / "log" / "episode_000.json").is_file()
 
 
 def test_keyboard_commands(checkpoint, tmp_path):
