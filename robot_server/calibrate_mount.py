@@ -112,7 +112,7 @@ class Record3DPoses:
 def _sim_source(setup, camera, args) -> SimPoses:
     env = setup.robot.env
     if args.sim_mount_error is not None:
-        perturb_sim_mount(env, mount_error(*args.sim_mount_error, seed=args.seed))
+        env.knock_mount(mount_error(*args.sim_mount_error, seed=args.seed))
     return SimPoses(env, seed=args.seed)
 
 
@@ -128,18 +128,6 @@ def mount_error(mm: float, deg: float, seed: int = 0) -> np.ndarray:
     axis, shift = rng.normal(size=3), rng.normal(size=3)
     return pose.make_transform(pose.rotvec_to_matrix(axis / np.linalg.norm(axis) * np.radians(deg)),
                                shift / np.linalg.norm(shift) * mm / 1000.0)  # fmt: skip
-
-
-def perturb_sim_mount(env, error: np.ndarray) -> None:
-    """Knock the simulated phone in its mount: its camera moves by ``error`` in its own frame (the robot's URDF
-    keeps the nominal mount, as a real robot's would)."""
-    m = env.model
-    cid = m.camera(env.camera.camera if env.camera is not None else "robot/iphone").id
-    w, x, y, z = m.cam_quat[cid]
-    moved = pose.make_transform(pose.quat_to_matrix(np.array([x, y, z, w])), m.cam_pos[cid]) @ error
-    qx, qy, qz, qw = pose.matrix_to_quat(moved[:3, :3])
-    m.cam_pos[cid] = moved[:3, 3]
-    m.cam_quat[cid] = (qw, qx, qy, qz)
 
 
 # ---------------------------------------------------------------- the procedure

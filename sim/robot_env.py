@@ -117,6 +117,16 @@ class StretchEnv:
     def camera_pose(self) -> np.ndarray:
         return camera_to_world(self.model, self.data, PREFIX + "iphone")
 
+    def knock_mount(self, error: np.ndarray) -> None:
+        """Move the phone in its mount by the 4x4 ``error`` in the camera's own frame (the robot's URDF keeps
+        the nominal mount, as a real robot's would). Takes effect at the next physics step."""
+        cid = self.model.camera(PREFIX + "iphone").id
+        w, x, y, z = self.model.cam_quat[cid]
+        moved = pose.make_transform(pose.quat_to_matrix(np.array([x, y, z, w])), self.model.cam_pos[cid]) @ error
+        qx, qy, qz, qw = pose.matrix_to_quat(moved[:3, :3])
+        self.model.cam_pos[cid] = moved[:3, 3]
+        self.model.cam_quat[cid] = (qw, qx, qy, qz)
+
     def observe(self) -> Observation:
         if self.camera is None:
             raise ValueError("observe() needs rendering (render=True)")

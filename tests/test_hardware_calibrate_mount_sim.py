@@ -40,7 +40,7 @@ def test_perturbed_mount_is_recovered_within_2mm_and_half_a_degree(seed):
     setup = make_robot({"robot": "sim", "task": "drawer_open", "seed": seed, "rgb_size": (64, 48)})
     env = setup.robot.env
     error = cm.mount_error(6.0, 3.0, seed=seed)
-    cm.perturb_sim_mount(env, error)
+    env.knock_mount(error)
     start = env.joints()
     cal = cm.calibrate(setup.robot, cm.SimPoses(env, seed=seed), cm.kinematic_wrist_pose())
     true = DOBBE_MOUNT.transform() @ error
