@@ -267,16 +267,9 @@ class MountOffset(Condition):
 
     def apply(self, env, rng: np.random.Generator) -> None:
         s = self.severity
-        m = env.model
-        cid = m.camera(env.camera.camera).id
         shift = _on_sphere(rng) * rng.uniform(0, self.METRES * s)
         turn = pose.rotvec_to_matrix(_on_sphere(rng) * np.deg2rad(rng.uniform(0, self.DEGREES * s)))
-        w, x, y, z = m.cam_quat[cid]
-        body_cam = pose.make_transform(pose.quat_to_matrix(np.array([x, y, z, w])), m.cam_pos[cid])
-        moved = body_cam @ pose.make_transform(turn, shift)  # the error is the phone's, in its own frame
-        qx, qy, qz, qw = pose.matrix_to_quat(moved[:3, :3])
-        m.cam_pos[cid] = moved[:3, 3]
-        m.cam_quat[cid] = (qw, qx, qy, qz)
+        env.knock_mount(pose.make_transform(turn, shift))  # the error is the phone's, in its own frame
 
 
 def _on_sphere(rng: np.random.Generator) -> np.ndarray:
