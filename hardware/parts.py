@@ -305,7 +305,8 @@ class PartSpec:
     material: str
     build: Callable[[Phone, MountDesign], Solid]
     placement: str  # "lens" (built in L), "wrist" (built in link_wrist_roll / the Stick's W) or "free"
-    # rotations about x, y, z (deg) onto the bed; the wrist-frame clamps print standing on their collar's end face
+    # rotations about x, y, z (deg) onto the bed; the two clamps with a riser stand on their collar's far end face,
+    # where collar and riser end flush
     print_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     per_phone: bool = False
 
@@ -317,14 +318,14 @@ def _universal(fn):
 PARTS: dict[str, PartSpec] = {
     s.name: s
     for s in (
-        PartSpec("phone_clamp_bottom", 2, "PLA/PETG", phone_clamp_bottom, "lens", (180.0, 0.0, 0.0), per_phone=True),
+        PartSpec("phone_clamp_bottom", 2, "PLA/PETG", phone_clamp_bottom, "lens", per_phone=True),
         PartSpec("phone_clamp_top", 2, "PLA/PETG", phone_clamp_top, "lens", per_phone=True),
         PartSpec("knob", 4, "PLA/PETG", _universal(knob), "free"),
-        PartSpec("robot_clamp", 1, "PETG", _universal(robot_clamp), "wrist"),
+        PartSpec("robot_clamp", 1, "PETG", _universal(robot_clamp), "wrist", (180.0, 0.0, 0.0)),
         PartSpec("robot_clamp_insert", 1, "PETG", _universal(robot_clamp_insert), "wrist"),
         PartSpec("robot_clamp_pad", 1, "TPU 95A", _universal(robot_clamp_pad), "wrist"),
         PartSpec("robot_clamp_insert_pad", 1, "TPU 95A", _universal(robot_clamp_insert_pad), "wrist"),
-        PartSpec("grabber_clamp_top", 1, "PETG", _universal(grabber_clamp_top), "wrist"),
+        PartSpec("grabber_clamp_top", 1, "PETG", _universal(grabber_clamp_top), "wrist", (180.0, 0.0, 0.0)),
         PartSpec("grabber_clamp_bottom", 1, "PETG", _universal(grabber_clamp_bottom), "wrist"),
         PartSpec("grabber_end", 2, "PETG", _universal(grabber_end), "free"),
         PartSpec("tip_mould", 1, "PLA", _universal(tip_mould), "free"),

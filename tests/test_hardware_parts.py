@@ -232,3 +232,16 @@ def test_full_build_for_three_phones(tmp_path, name):
     for part in PARTS:
         assert trimesh.load(tmp_path / f"{part}.stl").is_watertight, part
         assert (tmp_path / f"{part}.step").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    ("name", "min_area"),
+    [("phone_clamp_bottom", 4000.0), ("phone_clamp_top", 1000.0), ("robot_clamp", 700.0), ("grabber_clamp_top", 600.0),
+     ("knob", 400.0), ("tip_mould", 1000.0), ("robot_clamp_pad", 250.0)],
+)  # fmt: skip
+def test_parts_lie_on_a_flat_print_face(name, min_area):
+    """mm^2 of face on the bed: the phone clamp on its back plate, the clamps on their collar's end face."""
+    printed = to_mesh(hp.for_printing(name, hp.build_part(name, phone("iPhone 15 Pro"), D)))
+    assert printed.bounds[0][2] == pytest.approx(0.0, abs=1e-6)
+    on_bed = (np.abs(printed.triangles_center[:, 2]) < 1e-3) & (printed.face_normals[:, 2] < -0.999)
+    assert printed.area_faces[on_bed].sum() > min_area
