@@ -10,7 +10,7 @@ from . import __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import convert, export_lerobot, importers, inspection, stats
+    from . import convert, export_lerobot, importers, inspection, stats, view
     from .gripper import cli as gripper_cli
 
     parser = argparse.ArgumentParser(
@@ -19,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"stick-data {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (convert, inspection, stats, gripper_cli, export_lerobot, importers):
+    for module in (convert, inspection, stats, gripper_cli, export_lerobot, importers, view):
         module.register(sub)
     return parser
 
