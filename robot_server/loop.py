@@ -46,6 +46,7 @@ class StepRecord:
     joints_after: dict[str, float]
     reached: bool | None  # None when nothing was commanded
     seconds: dict[str, float]  # observe, act, plan, command (the move itself), total_compute
+    pending: tuple[str, ...] = ()  # the joints that had not arrived when the move's wait ended
 
     @property
     def executed(self) -> bool:
@@ -112,10 +113,10 @@ class ControlLoop:
             plan = StepPlan(plan.action, None, f"stale command: {self.clock() - frame.timestamp:.2f} s after its "
                             f"frame (limit {self.safety.max_command_age_s} s)")  # fmt: skip
         t3 = self.clock()
-        reached = None
+        reached, pending = None, ()
         if plan.executable:
             move = self.robot.command(plan.targets, timeout=self.safety.move_timeout_s)
-            reached = move.reached
+            reached, pending = move.reached, move.pending
             if not move.reached:
                 self.robot.hold()
             after = move.joints
@@ -126,7 +127,7 @@ class ControlLoop:
         seconds = {"observe": t1 - t0, "act": t2 - t1, "plan": t3 - t2, "command": t4 - t3, "total_compute": t3 - t0}
         record = StepRecord(index, plan.reason, None if plan.action is None else plan.action.tolist(), plan.clipped,
                             plan.gripper_closed, plan.targets, joints.as_dict(), after.as_dict(), reached,
-                            seconds)  # fmt: skip
+                            seconds, tuple(pending))  # fmt: skip
         if recorder is not None:
             recorder.add_step(record.__dict__)
         return record

@@ -133,7 +133,10 @@ class Base(Device):
 
     def __init__(self, world: FakeWorld):
         super().__init__(world, "base")
-        self.left_wheel, self.right_wheel = Stepper(world, "hello-motor-left-wheel"), Stepper(world, "hello-motor-right-wheel")
+        self.left_wheel, self.right_wheel = (
+            Stepper(world, "hello-motor-left-wheel"),
+            Stepper(world, "hello-motor-right-wheel"),
+        )
         self.status = {"timestamp_pc": 0.0, "x": 0.0, "y": 0.0, "theta": 0.0, "x_vel": 0.0,
                        "left_wheel": self.left_wheel.status, "right_wheel": self.right_wheel.status}  # fmt: skip
         self._axis = _Axis(0.0, SPEED["base"])
