@@ -197,25 +197,37 @@ def write_outputs(cal: Calibration, out: Path) -> dict:
     return report
 
 
+def _pose_source_kind(args, setup) -> str:
+    """The camera type whose poses are recorded; a ValueError says why there are none."""
+    kind = setup.default_camera if args.camera == "auto" else args.camera
+    if kind not in POSE_SOURCES:
+        raise ValueError(f"camera={kind} gives no phone pose; use one of {sorted(POSE_SOURCES)}")
+    if args.sim_mount_error is not None and kind != "sim":
+        raise ValueError("--sim-mount-error knocks the simulated phone; it needs robot=sim")
+    return kind
+
+
 def run(args) -> int:
     from .registry import make_camera, make_robot
 
     cfg = {"robot": args.robot, "camera": args.camera, "task": args.task, "seed": args.seed,
            "camera_device": args.camera_device, "rgb_size": (320, 240)}  # fmt: skip
     setup = make_robot(cfg)
-    camera = make_camera(cfg, setup)
-    kind = setup.default_camera if args.camera == "auto" else args.camera
-    if kind not in POSE_SOURCES:
-        print(f"calibrate-mount: camera={kind} gives no phone pose; use one of {sorted(POSE_SOURCES)}", file=sys.stderr)
-        return 2
+    camera = None
     try:
+        kind = _pose_source_kind(args, setup)
+        camera = make_camera(cfg, setup)
         poses = POSE_SOURCES[kind](setup, camera, args)
         cal = calibrate(setup.robot, poses, kinematic_wrist_pose(), frames=args.frames, settle_s=args.settle)
     except DegenerateMotion as e:
         print(f"calibrate-mount: cannot solve the mount: {e}", file=sys.stderr)
         return 1
+    except ValueError as e:
+        print(f"calibrate-mount: {e}", file=sys.stderr)
+        return 2
     finally:
-        camera.close()
+        if camera is not None:
+            camera.close()
         setup.robot.close()
     report = write_outputs(cal, Path(args.out))
     r, d = report["residual"], report["from_nominal"]

@@ -129,3 +129,12 @@ def test_record3d_poses_are_the_streams_camera_to_world(monkeypatch):
     stream.emit(np.zeros((480, 640, 3), np.uint8), np.ones((192, 256), np.float32))
     np.testing.assert_allclose(cm.Record3DPoses(camera).read(1.0), expected, atol=1e-12)
     camera.close()
+
+
+def test_command_refuses_a_camera_without_poses(tmp_path, capsys):
+    rc = main(["calibrate-mount", "--out", str(tmp_path / "cal"), "--camera", "replay"])
+    assert rc == 2
+    assert (
+        "calibrate-mount: camera=replay gives no phone pose; use one of ['record3d', 'sim']" in capsys.readouterr().err
+    )
+    assert not (tmp_path / "cal").exists()
