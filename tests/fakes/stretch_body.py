@@ -187,7 +187,10 @@ class DynamixelHelloXL430(Device):
         if self.params["req_calibration"] and not self.is_calibrated:
             self.logger.warning("Dynamixel not calibrated: %s", self.name)
             return
-        self._axis.goal = float(x_des)
+        self._set_goal(float(x_des))
+
+    def _set_goal(self, goal: float) -> None:
+        self._axis.goal = goal
 
     def stop(self, close_port=True):
         if self.params["disable_torque_on_stop"]:
@@ -262,13 +265,10 @@ class StretchGripper(DynamixelHelloXL430):
         self.status["pos_pct"] = self._axis.pos
 
     def move_to(self, pct, v_r=None, a_r=None):
-        self.world.log.append((self.name, "move_to", float(pct)))
-        if self.was_runstopped:
-            return
-        if self.params["req_calibration"] and not self.is_calibrated:
-            self.logger.warning("Dynamixel not calibrated: %s", self.name)
-            return
-        self._axis.goal = max(-100.0, min(float(pct), self.pct_max_open))  # range_t clips the ticks
+        DynamixelHelloXL430.move_to(self, pct, v_r, a_r)  # stretch_gripper.py: pct -> rad, then the servo's move_to
+
+    def _set_goal(self, goal: float) -> None:
+        self._axis.goal = max(-100.0, min(goal, self.pct_max_open))  # range_t clips the ticks
 
     def stop(self, close_port=True):
         super().stop(close_port)
