@@ -45,6 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     d = sub.add_parser("demo", help="record -> dataset -> policy -> robot-server on the simulated Stretch",
                        description=demo_doc, formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     _common(d, "runs/demo")
+    d.add_argument("--conditions", default=None, metavar="CELL[,CELL...]",
+                   help=f"also evaluate on 'another day' cells, e.g. {HARDER_CELL} (the harder default), beside the "
+                        "nominal starts; the JSON keeps the nominal success_rate and adds 'conditions'")  # fmt: skip
+    d.add_argument("--episodes", type=int, default=None, help="episodes per condition cell (default 50)")
     e = sub.add_parser("eval", help="evaluate a checkpoint on the simulated Stretch from the 10 starts")
     e.add_argument("checkpoint", type=Path)
     e.add_argument("--task", default="drawer_open")
@@ -69,10 +73,14 @@ def main(argv: list[str] | None = None) -> int:
     _common(a, "runs/ablate")
     a.add_argument("--results", type=Path, default=RESULTS)
     _conditions_args(a)
-    c = sub.add_parser("claims", help="the paper's claims as pairs of variants on the harder evaluation, with intervals")
+    c = sub.add_parser(
+        "claims", help="the paper's claims as pairs of variants on the harder evaluation, with intervals"
+    )
     _common(c, "runs/ablate")
     _conditions_args(c, default=HARDER_CELL)
-    c.add_argument("--only", nargs="+", default=None, metavar="CLAIM", help="a subset of: " + ", ".join(c.name for c in CLAIMS))
+    c.add_argument(
+        "--only", nargs="+", default=None, metavar="CLAIM", help="a subset of: " + ", ".join(c.name for c in CLAIMS)
+    )
     c.add_argument("--results", type=Path, default=RESULTS)
     h = sub.add_parser("honysim", help="a HoNY-sim corpus (many scenes x every task, never the evaluation home) "
                        "and an HPR encoder pretrained on it")  # fmt: skip
@@ -86,9 +94,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     if args.command == "demo":
-        from .demo import run
+        from dataclasses import replace
 
-        run(args.out, _options(args))
+        from sim import conditions
+
+        from .demo import run
+        from .trials import EPISODES
+
+        cells = tuple(c.label for c in conditions.parse(args.conditions)) if args.conditions else ()
+        run(args.out, replace(_options(args), conditions=cells, episodes=args.episodes or EPISODES))
         return 0
     if args.command == "eval":
         return _eval(args)
@@ -148,8 +162,10 @@ def _cells_note(evaluation) -> str:
     from .trials import describe
 
     cells = "; ".join(f"`{c}`: {describe(c)}" for c in evaluation.cells)
-    return (f"{evaluation.episodes} episodes per cell ({cells}); each cell k/n = rate [95 % Wilson interval]; "
-            "beside a variant, `>`/`<` when its interval separates from the first row's, `~` when not told apart.")
+    return (
+        f"{evaluation.episodes} episodes per cell ({cells}); each cell k/n = rate [95 % Wilson interval]; "
+        "beside a variant, `>`/`<` when its interval separates from the first row's, `~` when not told apart."
+    )
 
 
 def _claims(args: argparse.Namespace) -> int:

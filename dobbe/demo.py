@@ -37,6 +37,8 @@ class DemoOptions:
     encoder_weights: Path | None = None  # an HPR export; None: DEFAULT_ENCODER when it exists
     train_overrides: tuple[str, ...] = ()
     eval_seeds: tuple[int, ...] = (0,)  # scene seeds the policy is evaluated on (0: the demos' scene)
+    conditions: tuple[str, ...] = ()  # also evaluate on these "another day" cells (dobbe.trials), beside nominal
+    episodes: int = 50  # per condition cell
 
     @property
     def rgb_size(self) -> tuple[int, int]:
@@ -167,6 +169,17 @@ def train_policy(dataset: Path, out: Path, overrides: list[str], stages: Stages)
     return stages.run("policy train", lambda: train.run(OmegaConf.to_container(cfg, resolve=True)))
 
 
+def evaluate_cells(out: Path, opts: DemoOptions) -> dict:
+    """The policy on ``opts.conditions`` (``dobbe eval --conditions``), printed as a table; per cell its rate."""
+    from .trials import evaluate_conditions, rates, rates_table
+
+    results = evaluate_conditions(out / "policy" / "best.pt", opts.task, list(opts.conditions), seed=opts.seed,
+                                  episodes=opts.episodes, out=out / "conditions", rgb_size=opts.rgb_size)  # fmt: skip
+    per_cell = rates(results)
+    print("\n" + rates_table(per_cell))
+    return {cell: r.as_dict() for cell, r in per_cell.items()}
+
+
 def run(out: Path, opts: DemoOptions) -> dict:
     from .evaluation import evaluate, grasp_camera_position, table
     from .report import write_report
@@ -189,6 +202,8 @@ def run(out: Path, opts: DemoOptions) -> dict:
                "encoder": encoder, "best_val_loss": trained.get("best_val_loss"), "seconds": stages.times}  # fmt: skip
     grasp = grasp_camera_position(opts.task, opts.eval_seeds[0])
     report = write_report(out / "report", summary, episodes, grasp, trained.get("history", []))
+    if opts.conditions:
+        summary["conditions"] = stages.run("evaluate under conditions", lambda: evaluate_cells(out, opts))
     print(f"success rate {successes}/{len(episodes)} on the simulated Stretch; stage times: "
           + ", ".join(f"{k} {v:.0f} s" for k, v in stages.times.items()))  # fmt: skip
     print(f"outputs: {out} (dataset/, policy/best.pt, robot/ episode logs, {report.relative_to(out)})")

@@ -92,7 +92,9 @@ def ablate(name: str, base: Path, opts: DemoOptions, evaluation: Evaluation = Ev
     rows = []
     if name == "depth":
         for label, use in (("rgb-d", "true"), ("rgb only", "false")):
-            rows.append(_variant(out, dataset, opts, label, [*epochs, f"model.use_depth={use}"], stages, evaluation=evaluation))
+            rows.append(
+                _variant(out, dataset, opts, label, [*epochs, f"model.use_depth={use}"], stages, evaluation=evaluation)
+            )
     elif name == "demos":
         for n in (6, 12, opts.demos):
             data = build_dataset(base, files, opts, stages, demos=n)
@@ -100,7 +102,9 @@ def ablate(name: str, base: Path, opts: DemoOptions, evaluation: Evaluation = Ev
             rows.append(row)
     elif name == "vinn":
         for method in ("bc", "vinn"):
-            rows.append(_variant(out, dataset, opts, method, [*epochs, f"method={method}"], stages, evaluation=evaluation))
+            rows.append(
+                _variant(out, dataset, opts, method, [*epochs, f"method={method}"], stages, evaluation=evaluation)
+            )
     elif name == "pretrained":
         extra, encoder = encoder_overrides(opts)
         if not extra:
