@@ -27,9 +27,9 @@ import numpy as np
 from . import __version__, lerobot, pose
 from . import trajectory as layout
 from .atomic import replace_folder
+from .contract import ACTION_AXES
 from .inspection import check_trajectory, trajectory_fps
 from .progress import progress_bar
-from .stats import AXES
 from .video import iter_video
 
 WRIST = "observation.images.wrist"
@@ -64,7 +64,7 @@ def features(fps: int, depth: lerobot.DepthQuantizer) -> dict:
         DEPTH: video(lerobot.DEPTH_VIDEO, "hevc", depth.info() | {"depth_unit": "m"}),
         STATE: vector(STATE_NAMES),
         GRIPPER: {"dtype": "float32", "shape": [1], "names": ["opening"]},
-        ACTION: vector(list(AXES)),
+        ACTION: vector(list(ACTION_AXES)),
         "timestamp": {"dtype": "float32", "shape": [1], "names": None},
         **{name: {"dtype": "int64", "shape": [1], "names": None} for name in lerobot.INDEX_FEATURES},
     }

@@ -402,7 +402,7 @@ def check_dataset(root: str | Path, quick: bool = False, progress: bool = True, 
         from .suspects import find_suspects  # it measures with this module's helpers
 
         good = [layout.Trajectory(c.folder) for c in checks if c.good]
-        reasons = find_suspects(good, Path(root), quick=quick)
+        reasons = find_suspects(good, Path(root), quick=quick, progress=progress)
         for c in checks:
             c.suspicions = reasons.get(Path(c.folder), [])
     return DatasetCheck(str(root), checks)

@@ -20,6 +20,7 @@ import numpy as np
 from . import pose
 from . import trajectory as layout
 from .inspection import trajectory_fps, valid_fraction
+from .progress import progress_bar
 from .video import iter_video
 
 # Thresholds, with why they are where they are.
@@ -218,9 +219,10 @@ def start_far(m: DemoMeasures, group: Group) -> str | None:
 
 
 def find_suspects(trajectories: list[layout.Trajectory], root: Path, quick: bool = False,
-                  checks: dict[str, Check] | None = None) -> dict[Path, list[str]]:  # fmt: skip
+                  checks: dict[str, Check] | None = None, progress: bool = False) -> dict[Path, list[str]]:  # fmt: skip
     """Reasons per folder, for the folders with any; ``quick`` skips the checks that decode every frame."""
-    measures = [measure(t, root, decode_all=not quick) for t in trajectories]
+    bar = progress_bar(trajectories, unit="traj", desc="look at demos", disable=not progress)
+    measures = [measure(t, root, decode_all=not quick) for t in bar]
     groups: dict[tuple[str, str, str], list[DemoMeasures]] = {}
     for m in measures:
         groups.setdefault((m.key.task, m.key.home, m.key.env), []).append(m)

@@ -18,15 +18,14 @@ import numpy as np
 
 from . import pose
 from . import trajectory as layout
+from .contract import ACTION_AXES, ACTION_UNITS
 from .inspection import trajectory_fps
-from .stats import AXES
 from .video import read_video
 
 SHEET_COLUMNS = 6
 SHEET_FRAMES = 12  # frames on a contact sheet when --every is not given
 CLOSED_BELOW = 0.5  # opening under which the path view marks the gripper as closed
 DEPTH_RANGE_M = (0.1, 2.0)  # colour scale of the depth views: the reach of a Stick demo
-ACTION_UNITS = ("m", "m", "m", "rad", "rad", "rad", "0..1")
 
 
 @dataclass
@@ -150,9 +149,9 @@ def camera_path(demo: Demo, path: Path) -> Path:
 def action_curves(demo: Demo, path: Path, k: int = 8) -> Path:
     plt = _pyplot()
     actions = pose.relative_actions(demo.rel, demo.gripper, k)
-    fig, axes = plt.subplots(len(AXES), 1, figsize=(9, 1.35 * len(AXES) + 0.8), sharex=True)
+    fig, axes = plt.subplots(len(ACTION_AXES), 1, figsize=(9, 1.35 * len(ACTION_AXES) + 0.8), sharex=True)
     t = demo.seconds[: len(actions)]
-    for i, (ax, name, unit) in enumerate(zip(axes, AXES, ACTION_UNITS, strict=True)):
+    for i, (ax, name, unit) in enumerate(zip(axes, ACTION_AXES, ACTION_UNITS, strict=True)):
         ax.plot(t, actions[:, i], lw=1.3, color=f"C{i}")
         ax.axhline(0, color="0.8", lw=0.8)
         ax.set_ylabel(f"{name}\n({unit})", fontsize=9, rotation=0, ha="right", va="center")
@@ -185,7 +184,7 @@ def write_rerun(demo: Demo, path: Path, k: int = 8) -> Path:
         rec.log("world/camera/depth", rr.DepthImage(np.nan_to_num(demo.depth[i], nan=0.0, posinf=0.0), meter=1.0))
         rec.log("gripper", rr.Scalars([float(demo.gripper[i])]))
         if i < len(actions):
-            for name, value in zip(AXES, actions[i], strict=True):
+            for name, value in zip(ACTION_AXES, actions[i], strict=True):
                 rec.log(f"action/{name}", rr.Scalars([float(value)]))
     rec.flush()
     rec.disconnect()

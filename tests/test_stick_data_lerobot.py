@@ -213,6 +213,20 @@ def test_existing_output_is_refused_and_nothing_is_half_written(sim_dataset, tmp
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lr"]  # no temporary left behind
 
 
+def test_a_broken_trajectory_is_left_out_and_named(sim_dataset, tmp_path, capsys):
+    import shutil
+
+    root = tmp_path / "ds"
+    shutil.copytree(sim_dataset, root)
+    broken = root / TASK / HOME / "Env1" / "drawer_open_001"
+    (broken / "compressed_np_depth_float32.bin").write_bytes(b"garbage")
+    assert cli.main(["export-lerobot", str(root), "--out", str(tmp_path / "lr"), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert "2 episodes" in captured.out and f"skipped {broken}: compressed_np_depth_float32.bin" in captured.err
+    info = json.loads((tmp_path / "lr" / "meta/info.json").read_text())
+    assert info["total_episodes"] == 2 and info["splits"] == {"train": "0:1", "val": "1:2"}
+
+
 # ---------------------------------------------------------------- the round trip
 
 
