@@ -15,8 +15,8 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from stick_data import pose
+from stick_data.contract import ACTION_DIM as ACTION_SIZE  # [dx, dy, dz, rx, ry, rz, gripper]
 
-ACTION_SIZE = 7  # [dx, dy, dz, rx, ry, rz, gripper]
 MAX_ABS_ACTION = 100.0  # anything larger is not a de-normalized policy output but garbage
 
 

@@ -19,10 +19,10 @@ import numpy as np
 
 from . import pose
 from . import trajectory as layout
+from .contract import ACTION_AXES as AXES
 from .inspection import trajectory_fps
 from .progress import progress_bar
 
-AXES = ("x", "y", "z", "rx", "ry", "rz", "gripper")
 # Normalisation statistics of the original Dobb-E for the six pose axes (formats.md section 3);
 # the documented fallback when no training data statistics exist.
 DOBBE_ACTION_MEAN = np.array([7.295e-5, 5.2102e-3, 9.5942e-4, -1.997e-4, -1.5271e-3, 3.3574e-4])
