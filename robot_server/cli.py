@@ -18,11 +18,16 @@ def run_loop(overrides: list[str]) -> int:
 
     from configs import config_dir
 
+    from .interfaces import CameraLost, HardwareMissing, RobotStopped
     from .runner import run
 
     @hydra.main(config_path=str(config_dir("robot")), config_name="default", version_base=None)
     def _app(cfg) -> None:
-        run(OmegaConf.to_container(cfg, resolve=True))
+        try:
+            run(OmegaConf.to_container(cfg, resolve=True))
+        except (RobotStopped, CameraLost, HardwareMissing) as e:  # the robot or the phone said no: one line
+            print(f"robot-server: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
 
     sys.argv = ["robot-server run", *overrides]
     _app()

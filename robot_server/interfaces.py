@@ -21,12 +21,16 @@ from hardware.stretch import MoveResult, StretchJointState  # one record and one
 __all__ = ["CameraFrame", "CameraLost", "Camera", "MoveResult", "Robot", "RobotStopped", "StretchJointState"]
 
 
+class HardwareMissing(RuntimeError):
+    """A hardware driver package is not installed; the message says what to install where."""
+
+
 def hardware_module(name: str, needed_for: str, install: str) -> ModuleType:
     """Import a hardware driver package on first use, with an error saying what to install where."""
     try:
         return importlib.import_module(name)
     except ImportError as e:
-        raise RuntimeError(f"{needed_for} needs {install}") from e
+        raise HardwareMissing(f"{needed_for} needs {install}") from e
 
 
 class CameraLost(RuntimeError):

@@ -437,6 +437,17 @@ def test_the_built_wheel_installs_and_runs_outside_the_source_tree(checkpoint, t
     assert summary["episodes"] == 1 and summary["steps"][0] >= 1 and (work / "log" / "episode_000.json").is_file()
 
 
+def test_robot_server_refuses_an_unhomed_stretch_in_one_line(checkpoint, tmp_path):
+    env = {**os.environ, "FAKE_STRETCH_HOMED": "0",
+           "PYTHONPATH": os.pathsep.join([str(ROOT / "tests"), str(ROOT / "tests" / "fakes" / "site")])}  # fmt: skip
+    out = subprocess.run([sys.executable, "-m", "robot_server.cli", "run", f"policy={checkpoint}", "robot=stretch",
+                          "camera=replay", "camera_file=none.r3d", f"log_dir={tmp_path}"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)  # fmt: skip
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1] == ("robot-server: the Stretch is not homed (stretch_body ignores "
+                                                   "moves until it is): run stretch_robot_home.py, then start again")  # fmt: skip
+
+
 def test_keyboard_commands(checkpoint, tmp_path):
     from robot_server.runner import run
 

@@ -74,6 +74,9 @@ def make_robot(cfg: dict) -> RobotSetup:
     home = StretchJointState(base_x=0.0, **dict(section.get("home") or {}))
     offsets = tuple((float(a), float(b)) for a, b in section.get("start_offsets") or ((0.0, 0.0),))
     tol = dict(section.get("tolerance") or {})
+    unknown = set(tol.get("per_joint") or {}) - set(StretchJointState().as_dict())
+    if unknown:
+        raise ValueError(f"stretch.tolerance.per_joint: unknown joint(s) {sorted(unknown)}")
     tolerance = ArrivalTolerance(position_m=float(tol.get("position_m", TOLERANCE.position_m)),
                                  angle_rad=float(tol.get("angle_rad", TOLERANCE.angle_rad)),
                                  per_joint={**TOLERANCE.per_joint, **dict(tol.get("per_joint") or {})})  # fmt: skip
