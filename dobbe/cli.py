@@ -228,6 +228,9 @@ def _eval_conditions(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"dobbe eval: {e}", file=sys.stderr)
         return 2
+    if len(args.seeds) > 1:
+        print("dobbe eval: --conditions evaluates in one home (the demonstrations'); pass one --seeds", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     results = evaluate_conditions(args.checkpoint, args.task, cells, seed=args.seeds[0], episodes=args.episodes or EPISODES,
                                   out=args.out, rgb_size=parse_size(args.size), backend=args.backend,

@@ -30,7 +30,7 @@ STARTS = 10  # sim.robot_env.EVAL_STARTS, cycled
 RUN_FILE = "run.json"
 # The harder default evaluation: today's recipe (dobbe demo) lands between 40 % and 80 % on it (docs/results.md),
 # so it has room above and below, unlike the nominal starts where every variant scores 10/10.
-HARDER_TASK, HARDER_CELL = "drawer_open", "another_day@0.5"
+HARDER_TASK, HARDER_CELL = "drawer_open", "lighting"
 
 
 @dataclass(frozen=True)
