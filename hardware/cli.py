@@ -30,7 +30,7 @@ def _build(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         manifest = build(p, args.out, step=not args.no_step, png=not args.no_png, only=args.part)
-    except ValueError as e:
+    except (ValueError, OSError) as e:
         print(f"hardware build: {e}", file=sys.stderr)
         return 2
     cam = camera_in_wrist(DEFAULT_DESIGN)[:3, 3]

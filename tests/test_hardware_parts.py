@@ -218,6 +218,9 @@ def test_hardware_build_refuses_an_unknown_phone(tmp_path, capsys):
     assert main(["build", "--phone", "iPhone 11 Pro", "--out", str(tmp_path / "p")]) == 2
     assert "unknown phone 'iPhone 11 Pro'; known: iPhone 12 Pro" in capsys.readouterr().err
     assert not (tmp_path / "p").exists()
+    (tmp_path / "file").write_text("")
+    assert main(["build", "--out", str(tmp_path / "file"), "--part", "knob", "--no-step", "--no-png"]) == 2
+    assert capsys.readouterr().err.startswith("hardware build: [Errno 17] File exists")
 
 
 @pytest.mark.slow
