@@ -42,18 +42,25 @@ def labels_to_json(rel: np.ndarray, gripper: np.ndarray) -> str:
     return json.dumps(labels)
 
 
-def parse_labels(text: str | bytes, source: str = LABELS) -> tuple[np.ndarray, np.ndarray]:
-    """Parse ``labels.json`` into ``(rel (N,4,4), gripper (N,))``; raises ValueError naming the problem."""
-    data = json.loads(text)
+def frame_entries(data: object, source: str) -> list:
+    """The values of a per-frame JSON object ``{"0": ..., "1": ...}`` in frame order (labels.json, and the
+    per-step labels other recorders write); raises ValueError naming ``source``."""
     if not isinstance(data, dict) or not data:
         raise ValueError(f"{source}: not a non-empty JSON object")
     n = len(data)
     if sorted(data, key=lambda k: int(k) if k.isdigit() else -1) != [str(i) for i in range(n)]:
         raise ValueError(f"{source}: keys are not the frame indices 0..{n - 1}")
+    return [data[str(i)] for i in range(n)]
+
+
+def parse_labels(text: str | bytes, source: str = LABELS) -> tuple[np.ndarray, np.ndarray]:
+    """Parse ``labels.json`` into ``(rel (N,4,4), gripper (N,))``; raises ValueError naming the problem."""
+    entries = frame_entries(json.loads(text), source)
+    n = len(entries)
     try:
-        xyz = np.array([data[str(i)]["xyz"] for i in range(n)], dtype=np.float64)
-        quats = np.array([data[str(i)]["quats"] for i in range(n)], dtype=np.float64)
-        gripper = np.array([data[str(i)]["gripper"] for i in range(n)], dtype=np.float64)
+        xyz = np.array([e["xyz"] for e in entries], dtype=np.float64)
+        quats = np.array([e["quats"] for e in entries], dtype=np.float64)
+        gripper = np.array([e["gripper"] for e in entries], dtype=np.float64)
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"{source}: malformed entry ({e})") from None
     if xyz.shape != (n, 3) or quats.shape != (n, 4) or gripper.shape != (n,):

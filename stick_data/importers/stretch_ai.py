@@ -23,6 +23,7 @@ import lzfse
 import numpy as np
 
 from .. import pose
+from .. import trajectory as layout
 from ..video import probe_video, read_video
 from . import Importer, ImportOptions, Skipped, key_from_path, register_importer
 from .writer import ImportFailure, TrajectoryData, to_depth_shape, to_model_frames, validate
@@ -54,15 +55,14 @@ def _json(path: Path) -> object:
 
 
 def _labels(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    data = _json(path)
-    if not isinstance(data, dict) or not data:
-        raise ImportFailure(f"{path}: not a non-empty JSON object")
-    n = len(data)
-    if sorted(data, key=lambda k: int(k) if k.isdigit() else -1) != [str(i) for i in range(n)]:
-        raise ImportFailure(f"{path}: keys are not the steps 0..{n - 1}")
     try:
-        poses = np.array([data[str(i)]["ee_cam_pose"] for i in range(n)], dtype=np.float64)
-        gripper = np.array([data[str(i)]["gripper"] for i in range(n)], dtype=np.float64)
+        steps = layout.frame_entries(_json(path), str(path))
+    except ValueError as e:
+        raise ImportFailure(str(e)) from None
+    n = len(steps)
+    try:
+        poses = np.array([s["ee_cam_pose"] for s in steps], dtype=np.float64)
+        gripper = np.array([s["gripper"] for s in steps], dtype=np.float64)
     except (KeyError, TypeError, ValueError) as e:
         raise ImportFailure(f"{path}: malformed step ({type(e).__name__}: {e})") from None
     if poses.shape != (n, 4, 4) or not np.isfinite(poses).all():
