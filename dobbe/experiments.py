@@ -147,7 +147,7 @@ def rows_table(rows: list[dict], first: str = "variant") -> str:
         return cells_table(rows, first)
     lines = [f"| {first} | demos | success | train (s) |", "| --- | --- | --- | --- |"]
     for r in rows:
-        lines.append(f"| {r.get(first, r.get('variant'))} | {r.get('demos', '')} | {r['successes']}/{r['starts']} | "
+        lines.append(f"| {r.get(first, r.get('variant'))} | {r.get('demos', '')} | {Rate(r['successes'], r['starts']).text()} | "
                      f"{r['train_seconds']:.0f} |")  # fmt: skip
     return "\n".join(lines)
 
