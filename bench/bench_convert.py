@@ -111,6 +111,55 @@ def profile_stages(src: Path, labeler_path: Path) -> dict[str, float]:
     return {k: v / n * 1000 for k, v in t.items()}
 
 
+def original_labeler(path: Path) -> Path:
+    """A file in the original Dobb-E ``gripper_model.pth`` layout (random weights: the same cost as trained ones)."""
+    import torch
+
+    from stick_data.gripper.original import OriginalGripperNet
+
+    torch.manual_seed(0)
+    torch.save(OriginalGripperNet().state_dict(), path)
+    return path
+
+
+def labeler_comparison(paths: list[Path], workdir: Path, ours: Path) -> dict:
+    """Four recordings, one process (two decoding threads, inference beside them), each labeler loaded once
+    before the clock starts (its load time reported apart): no labeler, ours, the original's ``gripper_model.pth``.
+    Fidelity: the converter's openings (ONNX Runtime) against the original's network in torch on the same
+    full-resolution frames of the first recording."""
+    import torch
+
+    from stick_data.gripper import load_labeler
+    from stick_data.gripper.original import OriginalLabeler
+
+    original = original_labeler(workdir / "gripper_model.pth")
+    frames = len(paths) * N_FRAMES
+    out: dict = {"fps": {}, "load_seconds": {}}
+    for name, model in (("no labeler (gripper from metadata)", None), ("our labeler", ours),
+                        ("the original's gripper_model.pth", original)):  # fmt: skip
+        if model is not None:
+            t0 = time.perf_counter()
+            convert._labeler(model)  # what `stick-data convert` does once before the batch
+            out["load_seconds"][name] = time.perf_counter() - t0
+        target = workdir / "labelers"
+        shutil.rmtree(target, ignore_errors=True)
+        opts = convert.ConvertOptions(out=target, task="T", home="H", env="E", gripper_model=model,
+                                      gripper_from_metadata=model is None)  # fmt: skip
+        t0 = time.perf_counter()
+        res = convert.convert_batch(paths, opts, workers=1, progress=False)
+        out["fps"][name] = frames / (time.perf_counter() - t0)
+        assert all(r.status == "converted" for r in res), [r.message for r in res if r.status != "converted"]
+    labels = json.loads((Path(res[0].output) / layout.LABELS).read_text())
+    reference = OriginalLabeler.load(torch.load(original, weights_only=True), original, backend="torch")
+    with R3DReader(paths[0]) as r:
+        expected = reference.predict(np.stack([r.read_rgb(i) for i in range(len(r))]))
+    got = np.array([labels[str(i)]["gripper"] for i in range(len(expected))])
+    out["original_max_opening_diff"] = float(np.abs(got - expected).max())
+    out["original_runtime"] = load_labeler(original).backend
+    out["recordings"], out["frames"] = len(paths), frames
+    return out
+
+
 def run(workdir: Path) -> dict:
     paths = make_inputs(workdir / "inputs")
     frames = N_RECORDINGS * N_FRAMES
@@ -137,7 +186,9 @@ def run(workdir: Path) -> dict:
         dt = time.perf_counter() - t0
         assert all(r.status == "converted" for r in res), [r.message for r in res if r.status != "converted"]
         results[name] = frames / dt
-    return {"fps": results, "profile_ms_per_frame": profile_stages(paths[0], model), "frames": frames}
+    labelers = labeler_comparison(paths[:4], workdir, model)
+    return {"fps": results, "profile_ms_per_frame": profile_stages(paths[0], model), "frames": frames,
+            "labelers": labelers}  # fmt: skip
 
 
 def markdown(r: dict) -> str:
@@ -169,6 +220,16 @@ def markdown(r: dict) -> str:
         "machine kind (mostly their gripper network), were not re-run here: their code is not available "
         "offline.",
     ]
+    lab = r["labelers"]
+    lines += ["", f"**Gripper labelers** ({lab['recordings']} recordings x {N_FRAMES} frames at 1280x720, "
+              "`convert_batch(workers=1)`: two decoding threads, labeler inference beside them; each labeler "
+              "loaded once before timing). Goal with the original's `gripper_model.pth` (ResNet18 at 224 on the full "
+              "frame): >= 50 frames/s; the original converter measured 15.9 frames/s on these files.", "",
+              "| labeler | frames/s | load (s) |", "| --- | ---: | ---: |"]  # fmt: skip
+    lines += [f"| {name} | {fps:.0f} | {lab['load_seconds'].get(name, 0.0):.1f} |" for name, fps in lab["fps"].items()]
+    lines += ["", f"The original labeler runs on {lab['original_runtime']}; its openings in the converted dataset "
+              f"differ from the original's network in torch by at most {lab['original_max_opening_diff']:.1e} "
+              f"(bound 1e-5). 1-minute load average at the end: {os.getloadavg()[0]:.1f}.", ""]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

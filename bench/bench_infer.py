@@ -1,31 +1,37 @@
 """Policy inference latency at batch 1 on 2 CPU threads: eager fp32 torch (the baseline, same run) against
-channels_last, int8 quantization (dynamic on the FC layers; static FX on the encoder), ONNX Runtime, and ONNX
-Runtime with the image preprocessing fused into the graph.
+channels_last, int8 quantization (dynamic on the FC layers; static FX on the encoder), ONNX Runtime, ONNX
+Runtime with the image preprocessing fused into the graph, and ONNX Runtime int8 static quantization (the
+``onnx-int8`` backend, ``policy.quantize``).
 
-Each row times the robot's whole step from a 256x256 uint8 frame and a 192x256 depth map to the normalized
-7-D action: ``policy.preprocess`` (or the fused graph) + network. Random-weight networks (latency does not
-depend on the weights); the action difference is the max over the test frames of |variant - eager fp32| in
-normalized action units (1 = one standard deviation of the training actions).
+Each row times the robot's whole step from a 640x480 uint8 camera frame and a 192x256 depth map to the
+normalized 7-D action: ``policy.preprocess`` (or the fused graph) + network. Random-weight networks (latency
+does not depend on the weights); the action difference is the max over the test frames of |variant - eager
+fp32| in normalized action units (1 = one standard deviation of the training actions). The int8 error that
+matters is measured on trained checkpoints over their validation split (``policy-quantize``): those named in
+``DOBBE_BENCH_TRAINED`` (``CKPT[=DATA_ROOT],...``), else ``runs/demo/policy/best.pt`` when ``make demo`` made it.
 
-    .venv/bin/python bench/bench_infer.py
+    .venv/bin/python bench/run_all.py --only infer
 """
 
 from __future__ import annotations
 
 import io
+import os
 import statistics
 import sys
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from policy.preprocess import PreprocessConfig, normalize_channels, preprocess_depth, preprocess_rgb, to_unit_float
-from policy.runtime import ONNX_OPSET, build_model
+from policy.runtime import INT8_BOUND, ONNX_OPSET, build_model, export_onnx
 
 THREADS = 2
+INT8_ROW = "ONNX Runtime int8 static (`onnx-int8` backend)"
 CALLS, WARMUP = 40, 5
 GOAL_RATIO, GOAL_HZ = 0.6, 30.0
 MODELS = {  # name -> (model config, image size)
@@ -37,11 +43,11 @@ Act = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (rgb (256, 256, 3) uint8
 
 
 def test_frames(n: int = 8, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Smooth random scenes (blocks of colour) at the dataset frame size, depth with a few invalid pixels."""
+    """Smooth random scenes (blocks of colour) at the camera frame size, depth with a few invalid pixels."""
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
-        rgb = np.kron(rng.integers(0, 256, (8, 8, 3), dtype=np.uint8), np.ones((32, 32, 1), np.uint8))
+        rgb = np.kron(rng.integers(0, 256, (12, 16, 3), dtype=np.uint8), np.ones((40, 40, 1), np.uint8))
         depth = rng.uniform(0.3, 3.0, (192, 256)).astype(np.float32)
         depth[:8, :16] = np.nan
         out.append((rgb, depth))
@@ -138,10 +144,31 @@ def variants(cfg: dict, size: int, frames: list) -> dict[str, Act]:
 
         return act
 
+    def onnx_int8() -> Act:
+        import tempfile
+        from pathlib import Path
+
+        from policy.quantize import _quantize
+        from policy.runtime import OnnxModel
+
+        with tempfile.TemporaryDirectory() as tmp:
+            fp32 = export_onnx(_copy(eager, cfg), size, True, Path(tmp) / "fp32.onnx")
+            calibration = [{"image": preprocess_rgb(r, pre).numpy(), "depth16": preprocess_depth(d).numpy()}
+                           for r, d in frames]  # fmt: skip
+            _quantize(fp32, Path(tmp) / "int8.onnx", calibration)
+            model = OnnxModel(Path(tmp) / "int8.onnx", threads=THREADS)
+
+        def act(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+            return model(preprocess_rgb(rgb, pre), preprocess_depth(depth))[0].numpy()
+
+        return act
+
     out: dict[str, Act | str] = {"eager fp32 (baseline)": torch_act(eager)}
     for name, make in (("channels_last fp32", channels_last), ("int8 dynamic (FC layers)", dynamic_int8),
                        ("int8 static FX (encoder)", static_int8),
-                       ("ONNX Runtime fp32", onnx), ("ONNX Runtime fp32, image preprocessing fused", onnx_fused)):  # fmt: skip
+                       ("ONNX Runtime fp32 (`onnx` backend)", onnx),
+                       ("ONNX Runtime fp32, image preprocessing fused", onnx_fused),
+                       (INT8_ROW, onnx_int8)):  # fmt: skip
         try:
             out[name] = make()
         except Exception as e:  # noqa: BLE001 - a build that lacks a backend is a result, not a crash
@@ -197,19 +224,46 @@ def run() -> dict:
                          "max_diff": diff})  # fmt: skip
         results[name] = {"rows": rows, "preprocess_ms": 1e3 * statistics.median(times["(preprocessing alone)"]),
                          "action_scale": float(np.abs(reference).max())}  # fmt: skip
-    return results
+    return {"latency": results, "trained": trained_int8_errors()}
+
+
+def trained_checkpoints() -> list[tuple[Path, str | None]]:
+    spec = os.environ.get("DOBBE_BENCH_TRAINED")
+    if spec:
+        return [(Path(c), r or None) for c, _, r in (item.partition("=") for item in spec.split(",") if item)]
+    demo = Path(__file__).resolve().parent.parent / "runs" / "demo" / "policy" / "best.pt"
+    return [(demo, None)] if demo.is_file() else []
+
+
+def trained_int8_errors() -> list[dict]:
+    """``policy-quantize`` on each trained checkpoint: the int8 error over its validation split."""
+    from policy.quantize import quantize_checkpoint
+    from policy.runtime import load
+
+    rows = []
+    for ckpt, root in trained_checkpoints():
+        try:
+            report = quantize_checkpoint(ckpt, root)
+        except ValueError as e:
+            rows.append({"checkpoint": str(ckpt), "error": str(e)})
+            continue
+        model_cfg = load(ckpt).config["model"]
+        rows.append({**report, "model": f"{model_cfg['encoder']} {'RGB-D' if model_cfg['use_depth'] else 'RGB'}"})
+    return rows
 
 
 def markdown(r: dict) -> str:
+    load = os.getloadavg()[0]
     lines = [
         "## Policy inference latency (`policy.runtime`)",
         "",
         f"Batch 1, {THREADS} CPU threads, {CALLS} calls after {WARMUP} warm-up calls, the variants timed in turns; each call is the robot's step "
-        "from a 256x256 uint8 frame and a 192x256 depth map to the normalized action (preprocessing included). "
+        "from a 640x480 uint8 camera frame and a 192x256 depth map to the normalized action (preprocessing included). "
         "Baseline (eager fp32 torch) measured in the same run. Action difference: max |variant - eager fp32| in "
-        f"normalized units (1 = one action std). Goal: <= {GOAL_RATIO}x eager and >= {GOAL_HZ:.0f} Hz.",
+        f"normalized units (1 = one action std), random weights. Goal: <= {GOAL_RATIO}x eager and >= {GOAL_HZ:.0f} Hz. "
+        f"1-minute load average when the timing ended: {load:.1f} (numbers with the load above 1 are slowed by other work).",
     ]
-    for name, res in r.items():
+    for name, res in r["latency"].items():
         base = next(row["median_ms"] for row in res["rows"] if "baseline" in row["variant"])
         lines += ["", f"**{name}** (preprocessing alone: {res['preprocess_ms']:.1f} ms; largest eager output "
                   f"{res['action_scale']:.2g})", "",
@@ -223,8 +277,25 @@ def markdown(r: dict) -> str:
             goal = "met" if ratio <= GOAL_RATIO and hz >= GOAL_HZ else "-"
             lines.append(f"| {row['variant']} | {row['median_ms']:.1f} | {row['p90_ms']:.1f} | {hz:.0f} | "
                          f"{ratio:.2f}x | {row['max_diff']:.1e} | {goal} |")  # fmt: skip
-    lines += ["", "`policy.load(path, backend=\"onnx\")` is the ONNX Runtime path for the robot server "
-              "(preprocessing in torch, as in training; tested equal to torch within 1e-4 of the action scale).", ""]  # fmt: skip
+    lines += ["", "`policy.load(path, backend=\"onnx\")` is the fp32 ONNX Runtime path (preprocessing in torch, as in "
+              "training; tested equal to torch within 1e-4 of the action scale); `backend=\"onnx-int8\"` runs the graph "
+              "`policy-quantize` made, and `backend=\"auto\"` picks it only when its measured error on the checkpoint's "
+              f"validation split is within {INT8_BOUND} (action std units), else fp32 ONNX, else torch.", ""]  # fmt: skip
+    lines += ["**int8 vs fp32 on trained checkpoints** (`policy-quantize`, whole validation split; per axis max / mean "
+              "|int8 - fp32| in action std units)", ""]  # fmt: skip
+    if not r["trained"]:
+        lines += ["No trained checkpoint found: run `make demo` (or set `DOBBE_BENCH_TRAINED=CKPT[=DATA_ROOT]`).", ""]
+    for t in r["trained"]:
+        if "error" in t:
+            lines += [f"- {t['checkpoint']}: {t['error']}"]
+            continue
+        axes = list(t["max_normalized"])
+        lines += [f"{t['model']}, {t['samples']} validation samples, {t['calibration_frames']} calibration frames; "
+                  f"gripper command agreement {t['gripper_command_agreement']:.1%}; within the auto bound: "
+                  f"{t['within_bound']}", "",
+                  "| | " + " | ".join(axes) + " |", "| --- |" + " ---: |" * len(axes),
+                  "| max | " + " | ".join(f"{t['max_normalized'][a]:.3f}" for a in axes) + " |",
+                  "| mean | " + " | ".join(f"{t['mean_normalized'][a]:.4f}" for a in axes) + " |", ""]  # fmt: skip
     return "\n".join(lines)
 
 

@@ -28,12 +28,17 @@ from .data import ActionStats
 from .kinds import PolicyKind, kind_for
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
 
-BACKENDS = ("torch", "onnx", "auto")  # auto: onnx where it applies and is installed, else torch
+BACKENDS = ("torch", "onnx", "onnx-int8", "auto")  # auto: the fastest that applies, is installed and is within bound
 ONNX_THREADS = 2  # the robot's CPU budget (intra-op threads)
 ONNX_OPSET = 17
 # |onnx - torch| <= ONNX_TOLERANCE * (1 + |action|) per normalized action value, i.e. about 1e-4 of the
 # action scale (the per-axis std): float32 reassociation differences, no approximation.
 ONNX_TOLERANCE = 1e-4
+# ``auto`` runs the int8 graph only when its report (``policy-quantize``) shows, over the validation split,
+# every |int8 - fp32| below ``max_normalized`` and every axis's mean below ``mean_normalized``, in action
+# standard deviations: a fifth of a std at worst, a fiftieth on average, well inside the spread of the
+# training actions themselves.
+INT8_BOUND = {"max_normalized": 0.2, "mean_normalized": 0.02}
 
 
 def build_model(method: str | dict, model_cfg: dict) -> torch.nn.Module:
@@ -150,6 +155,22 @@ def _onnx_model(path: Path, model: torch.nn.Module, pre: PreprocessConfig) -> On
     return OnnxModel(target)
 
 
+def int8_paths(checkpoint_path: str | os.PathLike) -> tuple[Path, Path]:
+    """(``<checkpoint>.<hash>.int8.onnx``, its error report ``.int8.json``), as ``policy-quantize`` writes them."""
+    stem = onnx_cache_path(checkpoint_path).with_suffix("")
+    return stem.with_name(stem.name + ".int8.onnx"), stem.with_name(stem.name + ".int8.json")
+
+
+def int8_report(checkpoint_path: str | os.PathLike) -> dict | None:
+    """The measured error of this checkpoint content's int8 graph, or None when it was never quantized."""
+    onnx_path, report_path = int8_paths(checkpoint_path)
+    if not (onnx_path.is_file() and report_path.is_file()):
+        return None
+    import json
+
+    return json.loads(report_path.read_text())
+
+
 def _onnx_installed() -> bool:
     import importlib.util
 
@@ -162,11 +183,28 @@ def kind_of(payload: dict) -> PolicyKind:
     return kind_for(method if isinstance(method, dict) else payload["method"])
 
 
+def _fastest_backend(path: str | os.PathLike, exportable: bool, cpu: bool) -> str:
+    """int8 (about 3x fp32 ONNX on 2 threads, bench/bench_infer.py) when measured within ``INT8_BOUND``, then
+    fp32 ONNX (about 2x eager torch), then torch."""
+    if not (exportable and cpu and _onnx_installed()):
+        return "torch"
+    return "onnx-int8" if within_int8_bound(int8_report(path)) else "onnx"
+
+
+def within_int8_bound(report: dict | None) -> bool:
+    """Whether a ``policy-quantize`` report meets ``INT8_BOUND`` (checked now, whatever bound it was written with)."""
+    if report is None:
+        return False
+    return (max(report["max_normalized"].values()) <= INT8_BOUND["max_normalized"]
+            and max(report["mean_normalized"].values()) <= INT8_BOUND["mean_normalized"])  # fmt: skip
+
+
 def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: str = "torch") -> Policy:
     """A ``Policy`` from a checkpoint of ours or an original Dobb-E one (``checkpoint.read`` tells them apart).
 
-    ``backend="onnx"`` runs the kind's exported graph with ONNX Runtime on the CPU; ``backend="auto"`` does
-    so whenever the kind has one, the device is the CPU and onnx/onnxruntime are installed."""
+    ``backend="onnx"`` runs the kind's exported graph with ONNX Runtime on the CPU, ``"onnx-int8"`` its int8
+    graph from ``policy-quantize``; ``backend="auto"`` picks the fastest of those that applies (an exported
+    graph, the CPU, onnxruntime installed; int8 only when its measured error is within ``INT8_BOUND``)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     payload = checkpoint.read(path, map_location=device)
@@ -174,13 +212,16 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: s
     model = kind.restore(payload["config"]["model"], payload, str(path)).to(device).eval()
     exported = kind.export_module(model)
     if backend == "auto":
-        cpu = torch.device(device).type == "cpu"
-        backend = "onnx" if exported is not None and cpu and _onnx_installed() else "torch"
+        backend = _fastest_backend(path, exported is not None, torch.device(device).type == "cpu")
     pre = PreprocessConfig.from_dict(payload["preprocess"])
+    if backend != "torch" and exported is None:
+        raise ValueError(f"{path}: the {backend} backend needs an exported graph; policy kind {kind.name!r} has none")
     if backend == "onnx":
-        if exported is None:
-            raise ValueError(f"{path}: the onnx backend needs an exported graph; policy kind {kind.name!r} has none")
         model, device = _onnx_model(Path(path), exported, pre), "cpu"
+    elif backend == "onnx-int8":
+        if int8_report(path) is None:
+            raise ValueError(f"{path}: no int8 graph for this checkpoint: run `policy-quantize {path}` first")
+        model, device = OnnxModel(int8_paths(path)[0]), "cpu"
     return Policy(
         kind=kind,
         model=model,

@@ -113,3 +113,28 @@ def test_policy_eval_and_hydra_cli(trained, dataset, tmp_path):
     assert cli.returncode == 0, cli.stderr[-2000:]
     assert (tmp_path / "cli" / "last.pt").is_file() and (tmp_path / "cli" / ".hydra" / "config.yaml").is_file()
     assert json.loads(cli.stdout.strip().splitlines()[-1])["epochs"] == 1
+
+
+def test_int8_backend_is_offered_with_its_measured_error(trained, dataset):
+    from policy.quantize import quantize_checkpoint
+    from policy.runtime import INT8_BOUND, int8_paths
+
+    _, out = trained
+    report = quantize_checkpoint(out / "best.pt")
+    assert report["samples"] > 50 and set(report["max_normalized"]) == {"x", "y", "z", "rx", "ry", "rz", "gripper"}
+    assert all(report["mean_normalized"][a] <= report["max_normalized"][a] for a in report["max_normalized"])
+    assert report["within_bound"] and report["gripper_command_agreement"] >= 0.95, report
+    fp32, int8 = policy.load(out / "best.pt", backend="onnx"), policy.load(out / "best.pt", backend="auto")
+    assert int8.backend == "onnx-int8"
+    rng = np.random.default_rng(4)
+    rgb = rng.integers(0, 256, (4, 256, 256, 3), dtype=np.uint8)
+    depth = rng.uniform(0.2, 2.0, (4, 192, 256)).astype(np.float32)
+    diff = np.abs(fp32.stats.normalize(int8.act_batch(rgb, depth)) - fp32.stats.normalize(fp32.act_batch(rgb, depth)))
+    assert 0 < diff.max() < 5 * INT8_BOUND["max_normalized"]  # quantized, and close (even off the training frames)
+    _, report_path = int8_paths(out / "best.pt")
+    worse = {**report, "max_normalized": {**report["max_normalized"], "x": 1.0}}
+    report_path.write_text(json.dumps(worse))
+    assert policy.load(out / "best.pt", backend="auto").backend == "onnx"  # out of bound: not chosen
+    report_path.unlink()
+    with pytest.raises(ValueError, match="run `policy-quantize"):
+        policy.load(out / "best.pt", backend="onnx-int8")

@@ -1,0 +1,156 @@
+"""``policy-quantize CKPT [data.root=ROOT]``: the int8 ONNX backend of a trained checkpoint, with its error measured.
+
+ONNX Runtime static quantization (QDQ, per-channel int8 weights, uint8 activations, MinMax calibration) of the
+convolutions of the checkpoint's exported graph; the depth branch and the FC head stay float32. Calibration
+uses frames of the training split through the policy's own preprocessing; the error is then measured on the
+whole validation split against the float32 graph: per axis, the largest and the mean |int8 - fp32| in action
+standard deviations (normalized units) and in metres / radians, and how often the binarized gripper command
+agrees. The result, ``<checkpoint>.<hash>.int8.onnx`` and its report ``.int8.json``, sits beside the
+checkpoint; ``policy.load(backend="onnx-int8")`` runs it, and ``backend="auto"`` chooses it only when the report
+says it is within ``INT8_BOUND``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stick_data.atomic import write_bytes_atomic
+from stick_data.contract import ACTION_AXES, GRIPPER_INDEX
+
+from .data import DataConfig, load_splits
+from .preprocess import preprocess_depth, preprocess_rgb
+from .runtime import INT8_BOUND, OnnxModel, Policy, int8_paths, load, within_int8_bound
+
+CALIBRATION_FRAMES = 64  # spread evenly over the training split
+BATCH = 32
+
+
+def _feeds(p: Policy, rgb: np.ndarray, depth: np.ndarray | None) -> dict[str, np.ndarray]:
+    feed = {"image": preprocess_rgb(rgb, p.preprocess).numpy()}
+    if p.preprocess.use_depth:
+        feed["depth16"] = preprocess_depth(depth).numpy()
+    return feed
+
+
+def _samples(dataset, indices) -> tuple[np.ndarray, np.ndarray]:
+    items = [dataset[int(i)] for i in indices]
+    return np.stack([it["rgb"].numpy() for it in items]), np.stack([it["depth"].numpy() for it in items])
+
+
+def _splits(p: Policy, root: str | None):
+    d = p.config["data"]
+    cfg = DataConfig(root=root or d["root"], task=p.config.get("task"), k=int(d["k"]), val_fraction=float(d["val_fraction"]),
+                     seed=int(d["seed"]), cache_dir=d.get("cache_dir"), use_depth=p.preprocess.use_depth,
+                     image_size=p.preprocess.cache_size)  # fmt: skip
+    train, val, _ = load_splits(cfg)
+    if val is None or len(val) == 0:
+        raise ValueError("no validation samples to measure the int8 error on (add <Env>_val folders)")
+    return train, val
+
+
+def _quantize(fp32: Path, out: Path, calibration: list[dict[str, np.ndarray]]) -> None:
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        CalibrationMethod,
+        QuantFormat,
+        QuantType,
+        quantize_static,
+    )
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    class Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            self.batches = iter(calibration)
+
+        def get_next(self):
+            return next(self.batches, None)
+
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prepared = Path(tmp) / "prepared.onnx"
+        quant_pre_process(str(fp32), str(prepared))  # shape inference + graph folding, as ORT recommends
+        staged = Path(tmp) / "int8.onnx"
+        quantize_static(str(prepared), str(staged), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+                        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, op_types_to_quantize=["Conv"],
+                        calibrate_method=CalibrationMethod.MinMax)  # fmt: skip
+        write_bytes_atomic(out, staged.read_bytes())
+
+
+def error_report(fp32: np.ndarray, int8: np.ndarray, std: np.ndarray) -> dict:
+    """Per-axis max/mean |int8 - fp32| of normalized (B, 7) outputs, in std units and de-normalized units."""
+    diff = np.abs(int8 - fp32)
+    raw = diff * std
+    report = {
+        "samples": len(diff),
+        "max_normalized": dict(zip(ACTION_AXES, diff.max(0).tolist(), strict=True)),
+        "mean_normalized": dict(zip(ACTION_AXES, diff.mean(0).tolist(), strict=True)),
+        "max_raw": dict(zip(ACTION_AXES, raw.max(0).tolist(), strict=True)),
+        "mean_raw": dict(zip(ACTION_AXES, raw.mean(0).tolist(), strict=True)),
+        "bound": INT8_BOUND,
+    }
+    report["within_bound"] = within_int8_bound(report)
+    return report
+
+
+def quantize_checkpoint(checkpoint: str | os.PathLike, root: str | None = None,
+                        calibration_frames: int = CALIBRATION_FRAMES) -> dict:  # fmt: skip
+    """Write the int8 graph and its error report beside ``checkpoint``; returns the report."""
+    checkpoint = Path(checkpoint)
+    p = load(checkpoint, backend="onnx")  # exports (or reuses) the float32 graph
+    train, val = _splits(p, root)
+    picks = np.linspace(0, len(train) - 1, min(calibration_frames, len(train))).round().astype(int)
+    calibration = []
+    for start in range(0, len(picks), 8):
+        rgb, depth = _samples(train, picks[start : start + 8])
+        calibration.append(_feeds(p, rgb, depth))
+    onnx_path, report_path = int8_paths(checkpoint)
+    _quantize(p.model.path, onnx_path, calibration)
+    int8 = OnnxModel(onnx_path)
+    out_fp32, out_int8 = [], []
+    for start in range(0, len(val), BATCH):
+        rgb, depth = _samples(val, range(start, min(start + BATCH, len(val))))
+        feed = _feeds(p, rgb, depth)
+        tensors = [torch.from_numpy(feed[k]) for k in ("image", "depth16") if k in feed]
+        out_fp32.append(p.model(*tensors).numpy())
+        out_int8.append(int8(*tensors).numpy())
+    fp32, q = np.concatenate(out_fp32), np.concatenate(out_int8)
+    report = error_report(fp32, q, p.stats.std)
+    closed_fp32 = p.stats.denormalize(fp32)[:, GRIPPER_INDEX] < p.gripper_threshold
+    closed_int8 = p.stats.denormalize(q)[:, GRIPPER_INDEX] < p.gripper_threshold
+    report["gripper_command_agreement"] = float(np.mean(closed_fp32 == closed_int8))
+    report.update(checkpoint=str(checkpoint), calibration_frames=len(picks), onnx=onnx_path.name)
+    write_bytes_atomic(report_path, (json.dumps(report, indent=1) + "\n").encode())
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="policy-quantize", description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoint", type=Path)
+    ap.add_argument("overrides", nargs="*", help="data.root=ROOT (default: the training root)")
+    ap.add_argument("--calibration-frames", type=int, default=CALIBRATION_FRAMES)
+    args = ap.parse_args(argv)
+    root = next((o.partition("=")[2] for o in args.overrides if o.startswith("data.root=")), None)
+    try:
+        report = quantize_checkpoint(args.checkpoint, root, args.calibration_frames)
+    except ValueError as e:
+        print(f"policy-quantize: {args.checkpoint}: {e}", file=sys.stderr)
+        return 2
+    print(f"{report['samples']} validation samples, int8 vs fp32 (action std units): "
+          + ", ".join(f"{a} max {report['max_normalized'][a]:.3f} mean {report['mean_normalized'][a]:.3f}"
+                      for a in ACTION_AXES))  # fmt: skip
+    print(f"gripper command agreement {report['gripper_command_agreement']:.1%}; within the auto bound "
+          f"{INT8_BOUND}: {report['within_bound']}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
