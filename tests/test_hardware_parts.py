@@ -17,8 +17,6 @@ from hardware.design import DEFAULT_DESIGN as D  # noqa: E402
 from hardware.design import interface_in_lens, phone_box_in_lens, pocket  # noqa: E402
 from hardware.phones import PHONES, phone  # noqa: E402
 
-FIT_PHONES = ["iPhone 12 Pro", "iPhone 15 Pro", "iPhone 16 Pro Max", "iPhone 17 Pro"]
-
 
 @cache
 def mesh(name: str, phone_name: str = "iPhone 15 Pro"):
@@ -55,7 +53,7 @@ def test_phone_clamp_outer_dimensions_follow_the_phone():
     assert abs(mesh("knob").extents[:2].max() - 26.0) < 0.3
 
 
-@pytest.mark.parametrize("name", FIT_PHONES)
+@pytest.mark.parametrize("name", list(PHONES))
 def test_phone_fits_its_pocket_with_the_documented_clearance(name):
     p, m = phone(name), mesh("phone_clamp_bottom", name)
     (x0, x1), (y0, y1), (z0, z1) = phone_box_in_lens(p)
