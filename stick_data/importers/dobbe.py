@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import pose
 from .. import trajectory as layout
 from ..inspection import check_planes, check_video
 from ..r3d import R3DError, R3DMetadata
@@ -34,13 +35,21 @@ def detect(src: Path) -> bool:
     return src.is_dir() and bool(find(src))
 
 
+def _known_axis_change(name: object) -> bool:
+    try:
+        pose.axis_change_matrix(name)
+    except (ValueError, TypeError):
+        return False
+    return True
+
+
 def _orientation(folder: Path, options: ImportOptions, warnings: list[str]) -> tuple[str, float | None]:
     """Which axis change the labels used, and the fps, from what the folder records."""
     try:
         record = json.loads((folder / layout.COMPLETED).read_text())
     except (OSError, ValueError):
         record = None
-    if isinstance(record, dict) and record.get("axis_change") in ("portrait", "landscape"):
+    if isinstance(record, dict) and _known_axis_change(record.get("axis_change")):
         return record["axis_change"], record.get("fps")
     if (folder / layout.METADATA).is_file():
         try:
