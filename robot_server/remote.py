@@ -300,7 +300,11 @@ class RemotePolicy:
         if reply.get("type") != "action":
             raise PolicyUnavailable(f"policy server error: {reply.get('error', reply.get('type'))}")
         action = reply.get("action")
-        if not isinstance(action, list) or len(action) != ACTION_DIM or not all(isinstance(v, int | float) for v in action):
+        if (
+            not isinstance(action, list)
+            or len(action) != ACTION_DIM
+            or not all(isinstance(v, int | float) for v in action)
+        ):
             raise PolicyUnavailable(f"malformed action {action!r}")
         return np.asarray(action, dtype=np.float64)  # still checked by the safety layer (finite, size)
 
