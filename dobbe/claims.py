@@ -54,6 +54,8 @@ CLAIMS = (
           "one simulated home varies less than a real one"),
     Claim("demos_12_6", "more demonstrations help (12 > 6)", "12 demos", "6 demos",
           "one simulated home varies less than a real one"),
+    Claim("demos_24_6", "more demonstrations help (24 > 6)", "bc rgb-d", "6 demos",
+          "one simulated home varies less than a real one"),
     Claim("bc_vinn", "behaviour cloning beats VINN", "bc rgb-d", "vinn",
           "VINN here embeds with a randomly initialised small CNN, not the pretrained encoder"),
 )  # fmt: skip

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import abc
 import zlib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
@@ -232,28 +232,30 @@ class CameraShift(Condition):
 # ---------------------------------------------------------------- depth
 
 
+class _DepthFault(Condition):
+    """A fault model of ``sim.stick`` applied to every frame's depth, with its own stream of draws."""
+
+    fault: ClassVar[Callable[[np.ndarray, np.random.Generator, float], np.ndarray]]
+
+    def apply(self, env, rng: np.random.Generator) -> None:
+        if self.severity == 0:
+            return
+        frames = np.random.default_rng(rng.integers(2**63))
+        env.camera.filters.append(lambda rgb, depth: (rgb, self.fault(depth, frames, self.severity)))
+
+
 @register
-class DepthLidar(Condition):
+class DepthLidar(_DepthFault):
     name = "depth_lidar"
     description = "LiDAR-like depth faults every frame: range-dependent noise, holes, bleeding at edges"
-
-    def apply(self, env, rng: np.random.Generator) -> None:
-        if self.severity == 0:
-            return
-        frames = np.random.default_rng(rng.integers(2**63))
-        env.camera.filters.append(lambda rgb, depth: (rgb, add_depth_faults(depth, frames, self.severity)[0]))
+    fault = staticmethod(lambda depth, rng, severity: add_depth_faults(depth, rng, severity)[0])
 
 
 @register
-class DepthReflective(Condition):
+class DepthReflective(_DepthFault):
     name = "depth_reflective"
     description = "a reflective fixture front: over the middle of the view the depth reads 0.3-1 m too far"
-
-    def apply(self, env, rng: np.random.Generator) -> None:
-        if self.severity == 0:
-            return
-        frames = np.random.default_rng(rng.integers(2**63))
-        env.camera.filters.append(lambda rgb, depth: (rgb, reflective_depth(depth, frames, self.severity)))
+    fault = staticmethod(reflective_depth)
 
 
 # ---------------------------------------------------------------- the phone in its mount

@@ -3,16 +3,15 @@ and a run that cannot fit stops in seconds with a message naming what to lower (
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
-import psutil
 import pytest
 import torch
 
 from hpr_pretrain import memory
 from hpr_pretrain.config import PretrainConfig
-from hpr_pretrain.model import MoCoV3
 
 
 def small(**top) -> PretrainConfig:
@@ -21,18 +20,31 @@ def small(**top) -> PretrainConfig:
     return PretrainConfig.from_dict({**d, **top})
 
 
+MEASURE = """
+import json, psutil, torch
+from hpr_pretrain import memory
+from hpr_pretrain.config import PretrainConfig
+from hpr_pretrain.model import MoCoV3
+cfg = PretrainConfig.from_dict(json.loads(CFG))
+est = memory.estimate(cfg, world=1)
+torch.manual_seed(0)
+model = MoCoV3(cfg.model)
+x1, x2 = torch.rand(2, 16, 3, 96, 96)
+process = psutil.Process()
+before = process.memory_info().rss
+loss = model(x1, x2, 0.99)  # the online graph of both views is alive here, as at a step's backward
+print(json.dumps([process.memory_info().rss - before, est.activations, loss.requires_grad]))
+"""
+
+
 def test_the_activation_estimate_follows_what_a_forward_pass_keeps():
-    cfg = small()
-    est = memory.estimate(cfg, world=1)
-    torch.manual_seed(0)
-    model = MoCoV3(cfg.model)
-    x1, x2 = torch.rand(2, 16, 3, 96, 96)
-    process = psutil.Process()
-    before = process.memory_info().rss
-    loss = model(x1, x2, 0.99)  # the online graph of both views is alive here, as at a step's backward
-    grown = process.memory_info().rss - before
-    assert loss.requires_grad
-    assert 0.75 * est.activations <= grown <= 1.35 * est.activations, (grown, est.activations)
+    # a fresh process: in a long-lived one the allocator reuses pages freed by earlier tests and RSS hides the growth
+    cfg = json.dumps({"batch_size": 16, "image_size": 96, "model": {"arch": "resnet18", "mlp_hidden": 256, "dim": 64},
+                      "data": {"cache_size": 96, "num_workers": 0}, "optim": {"name": "adamw"}})  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", f"CFG = {cfg!r}" + MEASURE], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    grown, estimated, graph = json.loads(r.stdout.strip().splitlines()[-1])
+    assert graph and 0.75 * estimated <= grown <= 1.35 * estimated, (grown, estimated)
 
 
 def test_a_run_that_fits_passes_and_one_that_does_not_names_a_batch_that_fits():
