@@ -195,6 +195,9 @@ def describe(cell: str) -> str:
     from sim import conditions
 
     parsed = conditions.parse_cell(cell)
+    if len(parsed.conditions) == 1:  # one condition: what it changes
+        (c,) = parsed.conditions
+        return c.description + ("" if c.severity == 1.0 else f" (severity {c.severity:g} of that)")
     return "; ".join(c.label() for c in parsed.conditions) or "the demonstrations' scene, unchanged"
 
 

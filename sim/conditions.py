@@ -98,7 +98,7 @@ def kelvin_rgb(kelvin: float) -> np.ndarray:
 class Lighting(Condition):
     name = "lighting"
     description = ("another time of day: a sun through the window (direction, intensity), the lamps dimmer or "
-                   "brighter and warmer or cooler (2700-6500 K), shadows on or off")  # fmt: skip
+                   "brighter and warmer or cooler (2700-6500 K), shadows off on 30 % of the days")  # fmt: skip
     SHADOWS_OFF_P = 0.3  # at severity 1: the chance that this day's render has no shadows
 
     def prepare(self, task: Task, rng: np.random.Generator) -> None:
