@@ -322,8 +322,9 @@ def make(name: str, severity: float = 1.0) -> Condition:
 
 
 def parse_cell(text: str) -> Cell:
-    """``"nominal"``, ``"lighting"``, ``"lighting@0.5"``, ``"lighting+mount@0.5"`` (severity applies to every
-    condition before it in the cell that has none of its own), ``"another_day@0.5"``."""
+    """``"nominal"``, ``"lighting"``, ``"lighting@0.5"``, ``"lighting+mount@0.5"`` (a severity belongs to the name
+    it follows: lighting at 1, mount at 0.5), ``"another_day@0.5"`` (every condition at 0.5). A condition appears
+    at most once in a cell."""
     text = text.strip()
     if text in ("", "nominal"):
         return Cell("nominal", ())
@@ -336,6 +337,9 @@ def parse_cell(text: str) -> Cell:
             raise ValueError(f"condition {part!r}: severity {level!r} is not a number") from None
         for single in GROUPS.get(name, (name,)):
             conditions.append(make(single, severity))
+    named = [c.name for c in conditions]
+    if len(set(named)) < len(named):
+        raise ValueError(f"cell {text!r} names a condition twice ({', '.join(named)})")
     return Cell(text, tuple(conditions))
 
 

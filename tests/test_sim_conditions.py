@@ -45,6 +45,8 @@ def test_the_registry_names_every_condition_and_parses_cells():
         parse("nominal,sunshine")
     with pytest.raises(ValueError, match="severity"):
         parse_cell("mount@-1")
+    with pytest.raises(ValueError, match="twice"):
+        parse_cell("another_day+lighting")
 
 
 def test_the_nominal_cell_is_the_demonstrations_scene(nominal):
