@@ -5,9 +5,9 @@ convolutions of the checkpoint's exported graph; the depth branch and the FC hea
 uses frames of the training split through the policy's own preprocessing; the error is then measured on the
 whole validation split against the float32 graph: per axis, the largest and the mean |int8 - fp32| in action
 standard deviations (normalized units) and in metres / radians, and how often the binarized gripper command
-agrees. The result, ``<checkpoint>.<hash>.int8.onnx`` and its report ``.int8.json``, sits beside the
-checkpoint; ``policy.load(backend="onnx-int8")`` runs it, and ``backend="auto"`` chooses it only when the report
-says it is within ``INT8_BOUND``.
+agrees; and both graphs' batch-1 latency, timed in turns. The result, ``<checkpoint>.<hash>.int8.onnx`` and
+its report ``.int8.json``, sits beside the checkpoint; ``policy.load(backend="onnx-int8")`` runs it, and
+``backend="auto"`` chooses it only when the report says it is within ``INT8_BOUND`` and faster than fp32.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import json
 import os
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -31,6 +32,7 @@ from .preprocess import preprocess_depth, preprocess_rgb
 from .runtime import INT8_BOUND, OnnxModel, Policy, int8_paths, load, within_int8_bound
 
 CALIBRATION_FRAMES = 64  # spread evenly over the training split
+TIMING_CALLS = 30
 BATCH = 32
 
 
@@ -85,6 +87,21 @@ def _quantize(fp32: Path, out: Path, calibration: list[dict[str, np.ndarray]]) -
         write_bytes_atomic(out, staged.read_bytes())
 
 
+def _latency(fp32: OnnxModel, int8: OnnxModel, feed: dict[str, np.ndarray], calls: int = TIMING_CALLS) -> dict:
+    """Median ms per batch-1 call of each graph, timed in turns (load from other processes hits both alike):
+    ``auto`` takes int8 only where it is also the faster one (for small networks the quantize/dequantize
+    steps can cost more than they save)."""
+    tensors = [torch.from_numpy(feed[k][:1]) for k in ("image", "depth16") if k in feed]
+    times: dict[str, list[float]] = {"fp32_ms": [], "int8_ms": []}
+    for i in range(calls + 3):
+        for name, model in (("fp32_ms", fp32), ("int8_ms", int8)):
+            t0 = time.perf_counter()
+            model(*tensors)
+            if i >= 3:  # warm-up calls
+                times[name].append(1e3 * (time.perf_counter() - t0))
+    return {name: float(np.median(v)) for name, v in times.items()}
+
+
 def error_report(fp32: np.ndarray, int8: np.ndarray, std: np.ndarray) -> dict:
     """Per-axis max/mean |int8 - fp32| of normalized (B, 7) outputs, in std units and de-normalized units."""
     diff = np.abs(int8 - fp32)
@@ -127,7 +144,8 @@ def quantize_checkpoint(checkpoint: str | os.PathLike, root: str | None = None,
     closed_fp32 = p.stats.denormalize(fp32)[:, GRIPPER_INDEX] < p.gripper_threshold
     closed_int8 = p.stats.denormalize(q)[:, GRIPPER_INDEX] < p.gripper_threshold
     report["gripper_command_agreement"] = float(np.mean(closed_fp32 == closed_int8))
-    report.update(checkpoint=str(checkpoint), calibration_frames=len(picks), onnx=onnx_path.name)
+    report.update(_latency(p.model, int8, feed), checkpoint=str(checkpoint), calibration_frames=len(picks),
+                  onnx=onnx_path.name)  # fmt: skip
     write_bytes_atomic(report_path, (json.dumps(report, indent=1) + "\n").encode())
     return report
 
@@ -148,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(f"{a} max {report['max_normalized'][a]:.3f} mean {report['mean_normalized'][a]:.3f}"
                       for a in ACTION_AXES))  # fmt: skip
     print(f"gripper command agreement {report['gripper_command_agreement']:.1%}; within the auto bound "
-          f"{INT8_BOUND}: {report['within_bound']}")  # fmt: skip
+          f"{INT8_BOUND}: {report['within_bound']}; batch 1: int8 {report['int8_ms']:.1f} ms, fp32 "
+          f"{report['fp32_ms']:.1f} ms")  # fmt: skip
     return 0
 
 

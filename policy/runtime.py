@@ -184,11 +184,13 @@ def kind_of(payload: dict) -> PolicyKind:
 
 
 def _fastest_backend(path: str | os.PathLike, exportable: bool, cpu: bool) -> str:
-    """int8 (about 3x fp32 ONNX on 2 threads, bench/bench_infer.py) when measured within ``INT8_BOUND``, then
-    fp32 ONNX (about 2x eager torch), then torch."""
+    """int8 when its report (``policy-quantize``) measured it within ``INT8_BOUND`` and faster than fp32 on this
+    machine (ResNet34 at 224: about 3x, bench/bench_infer.py), then fp32 ONNX (about 2x eager torch), then torch."""
     if not (exportable and cpu and _onnx_installed()):
         return "torch"
-    return "onnx-int8" if within_int8_bound(int8_report(path)) else "onnx"
+    report = int8_report(path)
+    faster = report is not None and report.get("int8_ms", float("inf")) < report.get("fp32_ms", 0.0)
+    return "onnx-int8" if faster and within_int8_bound(report) else "onnx"
 
 
 def within_int8_bound(report: dict | None) -> bool:
@@ -204,7 +206,8 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: s
 
     ``backend="onnx"`` runs the kind's exported graph with ONNX Runtime on the CPU, ``"onnx-int8"`` its int8
     graph from ``policy-quantize``; ``backend="auto"`` picks the fastest of those that applies (an exported
-    graph, the CPU, onnxruntime installed; int8 only when its measured error is within ``INT8_BOUND``)."""
+    graph, the CPU, onnxruntime installed; int8 only when its measured error is within ``INT8_BOUND`` and it
+    was measured faster than fp32)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     payload = checkpoint.read(path, map_location=device)

@@ -124,6 +124,10 @@ def test_int8_backend_is_offered_with_its_measured_error(trained, dataset):
     assert report["samples"] > 50 and set(report["max_normalized"]) == {"x", "y", "z", "rx", "ry", "rz", "gripper"}
     assert all(report["mean_normalized"][a] <= report["max_normalized"][a] for a in report["max_normalized"])
     assert report["within_bound"] and report["gripper_command_agreement"] >= 0.95, report
+    _, report_path = int8_paths(out / "best.pt")
+    assert report["int8_ms"] > 0 and report["fp32_ms"] > 0
+    faster = {**report, "int8_ms": 1.0, "fp32_ms": 2.0}
+    report_path.write_text(json.dumps(faster))
     fp32, int8 = policy.load(out / "best.pt", backend="onnx"), policy.load(out / "best.pt", backend="auto")
     assert int8.backend == "onnx-int8"
     rng = np.random.default_rng(4)
@@ -131,8 +135,10 @@ def test_int8_backend_is_offered_with_its_measured_error(trained, dataset):
     depth = rng.uniform(0.2, 2.0, (4, 192, 256)).astype(np.float32)
     diff = np.abs(fp32.stats.normalize(int8.act_batch(rgb, depth)) - fp32.stats.normalize(fp32.act_batch(rgb, depth)))
     assert 0 < diff.max() < 5 * INT8_BOUND["max_normalized"]  # quantized, and close (even off the training frames)
-    _, report_path = int8_paths(out / "best.pt")
-    worse = {**report, "max_normalized": {**report["max_normalized"], "x": 1.0}}
+    slower = {**faster, "int8_ms": 3.0}
+    report_path.write_text(json.dumps(slower))
+    assert policy.load(out / "best.pt", backend="auto").backend == "onnx"  # slower here: not chosen
+    worse = {**faster, "max_normalized": {**report["max_normalized"], "x": 1.0}}
     report_path.write_text(json.dumps(worse))
     assert policy.load(out / "best.pt", backend="auto").backend == "onnx"  # out of bound: not chosen
     report_path.unlink()
