@@ -28,7 +28,7 @@ from torch.utils.data import DataLoader
 from stick_data.contract import ACTION_DIM
 from stick_data.progress import progress_bar
 
-from . import checkpoint
+from . import checkpoint, provenance
 from .config import register_configs
 from .data import ActionStats, DataConfig, StickDataset, load_splits
 from .kinds import PolicyKind, kind_for
@@ -124,6 +124,7 @@ class TrainContext:
             "axis_change": self.axis,
             "gripper_threshold": float(self.cfg["gripper_threshold"]),
             "code_version": CODE_VERSION,
+            "provenance": provenance.of_dataset(self.cfg["data"]["root"]),  # e.g. the simulated scene of the demos
             **extra,
         })  # fmt: skip
 

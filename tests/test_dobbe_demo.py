@@ -21,6 +21,10 @@ def test_short_demo_runs_every_stage(tmp_path):
     assert 0 <= summary["successes"] <= 2 and set(summary["seconds"]) >= {"record", "convert", "policy train"}
     assert stick_data(["check", str(out / "dataset"), "--quick"]) == 0
     assert policy.load(out / "policy" / "best.pt").method == "bc"
+    from policy import checkpoint
+
+    prov = checkpoint.read(out / "policy" / "best.pt")["provenance"]  # the recordings' scene, through the dataset
+    assert prov["sim_scenes"] == [{"task": "drawer_open", "seed": 0}]
     assert summary["evaluated_on"].startswith("simulated Stretch") and "from scratch" in summary["encoder"]
     rows = [line for line in r.stdout.splitlines() if line.startswith("| 0 | ")]
     assert len(rows) == 2  # one per start (seed 0)
