@@ -192,6 +192,9 @@ def test_stretch_ai_recordings_import_with_the_gripper_camera_as_the_wrist(stret
         assert "head camera streams not imported" in record["warnings"]
         assert json.loads((t.folder / "configs.json").read_text())["task_name"] == "open_drawer"
     assert run("check", str(tmp_path / "ours")) == 0
+    # our folders read back as the original layout keep the axis change they record
+    assert run("import", str(tmp_path / "ours"), "--out", str(tmp_path / "again"), "--from", "dobbe", "--quiet") == 0
+    assert {t.conversion_info()["axis_change"] for t in find_trajectories(tmp_path / "again")} == {"optical"}
 
 
 def test_stretch_ai_failed_demos_are_skipped_unless_asked(stretch_ai_root, tmp_path, capsys):
