@@ -1,5 +1,5 @@
 """The original Dobb-E gripper labeler (``gripper_model.pth``): told apart from ours by its keys, preprocessed
-with Pillow's bilinear resize reproduced exactly, and giving the openings of an independent re-statement of
+with Pillow's bilinear resize, and giving the openings of an independent re-statement of
 its forward pass (tests/original_dobbe.py) through ``stick-data convert --gripper-model``."""
 
 from __future__ import annotations

@@ -6,32 +6,28 @@ state dict (told apart from ours by those keys). Its input is the full-resolutio
 orientation (portrait frames turned clockwise, as the converter turns them) as RGB, ``transforms.Resize((224,
 224))`` on the PIL image, ``ToTensor`` and ImageNet mean/std; one opening per frame, no filtering.
 
-``pil_resize`` reproduces Pillow's bilinear (antialiased) resampling of 8-bit images exactly, integer
-arithmetic included (Pillow's ``Resample.c``: separable triangle filter widened by the scale, coefficients
-normalized then fixed-point with 22 fraction bits, a horizontal pass rounded to uint8, then a vertical pass);
-torch's antialiased uint8 resize differs from it by one level in up to an eighth of the pixels. Inference runs
-batched on ONNX Runtime (2x eager torch on 2 threads) when it is installed, torch otherwise.
+``pil_resize`` is Pillow's own bilinear resize (the original's bytes by construction, and 15x faster here than
+re-stating its fixed-point arithmetic in torch). Inference runs batched on ONNX Runtime (2x eager torch on 2
+threads) when it is installed, torch otherwise.
 """
 
 from __future__ import annotations
 
 import io
-import math
 import os
 import warnings
 from collections.abc import Mapping
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import torch
+from PIL import Image
 from torch import nn
 
 INPUT_SIZE = 224
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 FORMAT = "dobbe_original"  # how completed.txt names this labeler's file format
-_PRECISION_BITS = 32 - 8 - 2  # Pillow's fixed-point fraction bits for 8-bit images
 
 
 def is_original_state_dict(obj: object) -> bool:
@@ -42,69 +38,12 @@ def is_original_state_dict(obj: object) -> bool:
     )
 
 
-# ---------------------------------------------------------------- Pillow's bilinear resize, exactly
-
-
-@lru_cache(maxsize=16)
-def _coefficients(in_size: int, out_size: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """(source index (out, taps), int32 fixed-point weights (out, taps)) as Pillow's ``precompute_coeffs`` and
-    ``normalize_coeffs_8bpc`` make them for the bilinear filter (support 1); unused taps weigh 0."""
-    scale = in_size / out_size
-    filterscale = max(scale, 1.0)
-    inv_filterscale = 1.0 / filterscale
-    support = 1.0 * filterscale
-    taps = int(math.ceil(support)) * 2 + 1
-    index = np.zeros((out_size, taps), np.int64)
-    weights = np.zeros((out_size, taps), np.int32)
-    for xx in range(out_size):
-        center = (xx + 0.5) * scale
-        xmin = max(int(center - support + 0.5), 0)  # C's (int) truncates toward zero, as int() does
-        xmax = min(int(center + support + 0.5), in_size) - xmin
-        w = [max(0.0, 1.0 - abs((x + xmin - center + 0.5) * inv_filterscale)) for x in range(xmax)]
-        total = 0.0
-        for v in w:  # summed in order, as the C loop does (numpy's pairwise sum rounds differently)
-            total += v
-        if total != 0.0:
-            w = [v / total for v in w]
-        weights[xx, :xmax] = [int(-0.5 + v * (1 << _PRECISION_BITS)) if v < 0 else int(0.5 + v * (1 << _PRECISION_BITS))
-                              for v in w]  # fmt: skip
-        index[xx] = np.minimum(xmin + np.arange(taps), in_size - 1)
-    return torch.from_numpy(index), torch.from_numpy(weights)
-
-
-def _resample_rows(img: torch.Tensor, out_size: int) -> torch.Tensor:
-    """One Pillow pass along the first axis of a contiguous uint8 (N, M) tensor: taps summed in int32 from
-    1 << 21 (rounding), shifted by 22 bits and clipped to uint8."""
-    index, weights = _coefficients(img.shape[0], out_size)
-    acc = torch.full((out_size, img.shape[1]), 1 << (_PRECISION_BITS - 1), dtype=torch.int32)
-    for j in range(index.shape[1]):
-        acc += img.index_select(0, index[:, j]).to(torch.int32) * weights[:, j, None]
-    return (acc >> _PRECISION_BITS).clamp_(0, 255).to(torch.uint8)
-
-
 def pil_resize(rgb: np.ndarray, size: tuple[int, int] = (INPUT_SIZE, INPUT_SIZE)) -> np.ndarray:
-    """``PIL.Image.fromarray(rgb).resize((width, height), Image.BILINEAR)`` for uint8 (H, W, 3), same bytes.
-    ``size`` is (height, width), as torchvision's ``Resize`` takes it. Pass order as Pillow >= 10 chooses it:
-    vertical first only when the height shrinks by more than twice what the width does (older Pillow always
-    went horizontal first; for landscape camera frames the two agree)."""
+    """``transforms.Resize(size)`` on the PIL image, as the original ran it: Pillow's own bilinear (antialiased)
+    resampling, so the bytes are Pillow's by construction (torch's antialiased uint8 resize differs from it by one
+    level in up to an eighth of the pixels). ``size`` is (height, width), as torchvision's ``Resize`` takes it."""
     out_h, out_w = size
-    h, w, c = rgb.shape
-    img = torch.from_numpy(np.ascontiguousarray(rgb))
-
-    def horizontal(x: torch.Tensor) -> torch.Tensor:
-        rows = x.shape[0]
-        t = x.permute(1, 0, 2).reshape(x.shape[1], rows * c)  # columns first: every tap is a contiguous row
-        return _resample_rows(t.contiguous(), out_w).reshape(out_w, rows, c).permute(1, 0, 2).contiguous()
-
-    def vertical(x: torch.Tensor) -> torch.Tensor:
-        return _resample_rows(x.reshape(x.shape[0], -1), out_h).reshape(out_h, x.shape[1], c)
-
-    horizontal_first = not (h - out_h > 0 and h - out_h > (w - out_w) * 2)
-    passes = [(w != out_w, horizontal), (h != out_h, vertical)]
-    for needed, run in passes if horizontal_first else passes[::-1]:
-        if needed:
-            img = run(img)
-    return img.numpy()
+    return np.asarray(Image.fromarray(np.ascontiguousarray(rgb)).resize((out_w, out_h), Image.BILINEAR))
 
 
 def normalize(frames: np.ndarray) -> torch.Tensor:
