@@ -93,7 +93,7 @@ def hold_padded_actions(rel: np.ndarray, gripper: np.ndarray, k: int) -> np.ndar
     """Actions of formats.md for every frame; the last k frames (no frame k later) hold still."""
     actions = pose.relative_actions(rel, gripper, k)
     hold = np.zeros((len(rel) - len(actions), 7))
-    hold[:, 6] = gripper[len(actions):]
+    hold[:, 6] = gripper[len(actions) :]
     return np.concatenate([actions, hold]) if len(actions) else hold
 
 
@@ -229,10 +229,23 @@ def tasks_table(tasks: list[str]):
 
     pandas_meta = {
         "index_columns": ["task"],
-        "column_indexes": [{"name": None, "field_name": None, "pandas_type": "unicode", "numpy_type": "object",
-                            "metadata": {"encoding": "UTF-8"}}],  # fmt: skip
+        "column_indexes": [
+            {
+                "name": None,
+                "field_name": None,
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": {"encoding": "UTF-8"},
+            }
+        ],  # fmt: skip
         "columns": [
-            {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64", "metadata": None},
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
             {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": None},
         ],
         "creator": {"library": "pyarrow", "version": pa.__version__},
@@ -407,9 +420,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "listed. Exit code 0 when every trajectory was exported.",
     )
     p.add_argument("root", type=Path, metavar="ROOT", help="HoNY dataset root")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder (or its parent with --repo-id)")
+    p.add_argument(
+        "--out", type=Path, required=True, metavar="DIR", help="dataset folder (or its parent with --repo-id)"
+    )
     p.add_argument("--fps", type=int, choices=EXPORT_RATES, default=30, help="exported frame rate (default 30)")
-    p.add_argument("--repo-id", metavar="NAME", help="e.g. user/stick_drawer: written to DIR/NAME, as LeRobot's cache lays it out")
+    p.add_argument(
+        "--repo-id", metavar="NAME", help="e.g. user/stick_drawer: written to DIR/NAME, as LeRobot's cache lays it out"
+    )
     p.add_argument("--action-steps", type=int, default=1, metavar="K",
                    help="each action spans K exported frames (default 1)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")

@@ -448,8 +448,13 @@ def run_check(args: argparse.Namespace) -> int:
     if args.quarantine:
         moved = quarantine_flagged(result)
         for folder, target in moved:
-            print(f"quarantined {Path(folder).relative_to(root)} -> {target}", file=sys.stderr if args.json else sys.stdout)
-        print(f"{len(moved)} trajectories moved to {root / '.quarantine'}", file=sys.stderr if args.json else sys.stdout)
+            print(
+                f"quarantined {Path(folder).relative_to(root)} -> {target}",
+                file=sys.stderr if args.json else sys.stdout,
+            )
+        print(
+            f"{len(moved)} trajectories moved to {root / '.quarantine'}", file=sys.stderr if args.json else sys.stdout
+        )
     failed = result.bad or (args.strict and result.suspicious)
     return 1 if failed else 0
 

@@ -98,7 +98,12 @@ class DepthQuantizer:
     @classmethod
     def from_info(cls, info: dict) -> DepthQuantizer:
         default = cls()
-        return cls(*(info.get(f"video.{name}", getattr(default, name)) for name in ("depth_min", "depth_max", "shift", "use_log")))
+        return cls(
+            *(
+                info.get(f"video.{name}", getattr(default, name))
+                for name in ("depth_min", "depth_max", "shift", "use_log")
+            )
+        )
 
 
 # ---------------------------------------------------------------- video streams
@@ -128,7 +133,9 @@ class VideoSpec:
             "has_audio": False,
             "is_depth_map": self.is_depth_map,
         }
-        info.update({f"video.{k}": int(v) if v.isdigit() else v for k, v in self.options.items() if k in ("g", "crf", "preset")})
+        info.update(
+            {f"video.{k}": int(v) if v.isdigit() else v for k, v in self.options.items() if k in ("g", "crf", "preset")}
+        )
         return info
 
 
@@ -270,7 +277,9 @@ class LeRobotDataset:
         info = _read_json(root / INFO_PATH)
         version = info.get("codebase_version")
         if version != CODEBASE_VERSION:
-            raise LeRobotFormatError(f"{root / INFO_PATH}: codebase_version {version!r}, only {CODEBASE_VERSION!r} is read")
+            raise LeRobotFormatError(
+                f"{root / INFO_PATH}: codebase_version {version!r}, only {CODEBASE_VERSION!r} is read"
+            )
         for key in ("fps", "features", "data_path"):
             if key not in info:
                 raise LeRobotFormatError(f"{root / INFO_PATH}: no {key!r}")
@@ -284,7 +293,10 @@ class LeRobotDataset:
         table = _read_parquet(root / TASKS_PATH, pq)
         if not {"task", "task_index"} <= set(table.column_names):
             raise LeRobotFormatError(f"{root / TASKS_PATH}: needs columns 'task' and 'task_index'")
-        tasks = {int(i): str(t) for t, i in zip(table.column("task").to_pylist(), table.column("task_index").to_pylist(), strict=True)}
+        tasks = {
+            int(i): str(t)
+            for t, i in zip(table.column("task").to_pylist(), table.column("task_index").to_pylist(), strict=True)
+        }
         return cls(root, info, episodes, tasks)
 
     @property

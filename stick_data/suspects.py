@@ -105,7 +105,9 @@ def measure(t: layout.Trajectory, root: Path, decode_all: bool = True) -> DemoMe
         first_rgb = rgb if first_rgb is None else first_rgb
         if not decode_all:
             break
-        small.append(cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), (64, 64), interpolation=cv2.INTER_AREA).astype(np.float32))
+        small.append(
+            cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), (64, 64), interpolation=cv2.INTER_AREA).astype(np.float32)
+        )
     d0 = depth[0][np.isfinite(depth[0]) & (depth[0] > 0)]
     m = DemoMeasures(
         folder=t.folder, key=t.key(root), fps=fps, frames=len(rel),
@@ -211,7 +213,9 @@ def start_far(m: DemoMeasures, group: Group) -> str | None:
     mine = distance(m, group.members)
     usual = float(np.median([distance(o, group.members) for o in others]))
     if mine > START_FACTOR * max(usual, 0.05):
-        return f"starts far from the others: its first frame differs {mine / max(usual, 0.05):.1f}x as much as theirs do"
+        return (
+            f"starts far from the others: its first frame differs {mine / max(usual, 0.05):.1f}x as much as theirs do"
+        )
     return None
 
 

@@ -212,7 +212,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("path", type=Path, metavar="PATH", help="a trajectory folder")
     p.add_argument("--out", type=Path, default=Path("."), metavar="DIR", help="folder for the PNGs (default: here)")
-    p.add_argument("--every", type=int, metavar="N", help=f"every Nth frame on the sheet (default: about {SHEET_FRAMES} frames)")
+    p.add_argument(
+        "--every", type=int, metavar="N", help=f"every Nth frame on the sheet (default: about {SHEET_FRAMES} frames)"
+    )
     p.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="also write a Rerun recording (needs rerun-sdk)")
     p.set_defaults(handler=run)
 

@@ -7,11 +7,11 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from stick_data_sim import sim_dataset  # noqa: F401  session fixture of the stick_data export/import/view/check tests
 
 import sim  # noqa: F401  first: chooses MuJoCo's offscreen GL backend before any test imports mujoco
 from stick_data import synthetic
 from stick_data.convert import ConvertOptions
-from stick_data_sim import sim_dataset  # noqa: F401  session fixture of the stick_data export/import/view/check tests
 
 SMALL = dict(rgb_size=(640, 360), n_frames=24)
 

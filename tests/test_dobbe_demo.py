@@ -46,7 +46,11 @@ def test_results_sections_are_replaced_not_duplicated(tmp_path):
     append_results(path, "Task suite", "| task |")
     append_results(path, "Ablation: depth", rows_table([{**rows[0], "successes": 7}]))
     text = path.read_text()
-    assert text.count("## Ablation: depth") == 1 and "| rgb-d |  | 7/10 = 70 % [40, 89] | 150 |" in text and "9/10" not in text
+    assert (
+        text.count("## Ablation: depth") == 1
+        and "| rgb-d |  | 7/10 = 70 % [40, 89] | 150 |" in text
+        and "9/10" not in text
+    )
     assert "## Task suite" in text and "cores" in text
 
 

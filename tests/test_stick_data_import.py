@@ -175,7 +175,8 @@ def test_stretch_ai_recordings_import_with_the_gripper_camera_as_the_wrist(stret
     assert run("import", str(src), "--out", str(tmp_path / "ours"), "--quiet") == 0  # layout detected
     imported = find_trajectories(tmp_path / "ours")
     assert [t.key(tmp_path / "ours") for t in imported] == [
-        layout.TrajectoryKey("open_drawer", "me", "kitchen", f"2026-01-0{i + 1}--10-00-00", False) for i in range(2)]
+        layout.TrajectoryKey("open_drawer", "me", "kitchen", f"2026-01-0{i + 1}--10-00-00", False) for i in range(2)
+    ]
     for t, s in zip(imported, sources, strict=True):
         (rel, gripper), (rel0, gripper0) = t.labels(), s.labels()
         np.testing.assert_allclose(rel, rel0, atol=1e-9)  # the optical axis change undone exactly

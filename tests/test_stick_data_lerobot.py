@@ -50,7 +50,11 @@ def test_info_json(exported, meta, sim_dataset):
     lengths = [len(t.labels()[1]) for t in trajectories_in_export_order(sim_dataset)]
     assert info["total_episodes"] == 3 and info["total_frames"] == sum(lengths) and info["total_tasks"] == 1
     ft = info["features"]
-    assert ft["observation.state"] == {"dtype": "float32", "shape": [7], "names": ["x", "y", "z", "qx", "qy", "qz", "qw"]}
+    assert ft["observation.state"] == {
+        "dtype": "float32",
+        "shape": [7],
+        "names": ["x", "y", "z", "qx", "qy", "qz", "qw"],
+    }
     assert ft["action"]["shape"] == [7] and ft["action"]["names"][-1] == "gripper"
     assert ft["timestamp"]["dtype"] == "float32"
     assert all(ft[k]["dtype"] == "int64" for k in ("frame_index", "episode_index", "index", "task_index"))
@@ -59,7 +63,12 @@ def test_info_json(exported, meta, sim_dataset):
     assert wrist["info"]["video.codec"] == "h264" and wrist["info"]["video.pix_fmt"] == "yuv420p"
     assert not wrist["info"]["is_depth_map"] and wrist["info"]["has_audio"] is False
     d = depth["info"]
-    assert (d["video.codec"], d["video.pix_fmt"], d["is_depth_map"], d["video.is_depth_map"]) == ("hevc", "gray12le", True, True)
+    assert (d["video.codec"], d["video.pix_fmt"], d["is_depth_map"], d["video.is_depth_map"]) == (
+        "hevc",
+        "gray12le",
+        True,
+        True,
+    )
     assert (d["video.depth_min"], d["video.depth_max"], d["video.shift"], d["video.use_log"]) == (0.01, 10.0, 3.5, True)
     assert d["depth_unit"] == "m" and d["video.fps"] == 30 and (d["video.height"], d["video.width"]) == (192, 256)
     # the info block says what the file holds
@@ -67,7 +76,11 @@ def test_info_json(exported, meta, sim_dataset):
         with av.open(str(exported / info["video_path"].format(video_key=key, chunk_index=0, file_index=0))) as c:
             s = c.streams.video[0]
             assert (s.codec.canonical_name, s.pix_fmt, s.width, s.height) == (
-                ft[key]["info"]["video.codec"], ft[key]["info"]["video.pix_fmt"], ft[key]["shape"][1], ft[key]["shape"][0])
+                ft[key]["info"]["video.codec"],
+                ft[key]["info"]["video.pix_fmt"],
+                ft[key]["shape"][1],
+                ft[key]["shape"][0],
+            )
 
 
 def test_tasks_parquet(exported):
@@ -189,7 +202,9 @@ def test_15_fps_takes_every_other_frame(sim_dataset, tmp_path):
     n0 = (len(rel) + 1) // 2
     assert info["fps"] == 15 and rows["episode_index"].count(0) == n0
     np.testing.assert_allclose(np.array(rows["observation.gripper"][:n0]), gripper[::2], atol=1e-6)
-    np.testing.assert_allclose(np.array(rows["action"][: n0 - 1]), pose.relative_actions(rel[::2], gripper[::2], 1), atol=1e-6)
+    np.testing.assert_allclose(
+        np.array(rows["action"][: n0 - 1]), pose.relative_actions(rel[::2], gripper[::2], 1), atol=1e-6
+    )
 
 
 def test_small_file_limit_rolls_over_to_new_files(sim_dataset, tmp_path):

@@ -50,7 +50,9 @@ def test_contact_sheet_shows_the_frames_it_names(folder, tmp_path):
         (_, score, _, where), _ = best
         assert score > 0.8, (i, score)
         cells.append(where[0])
-    assert cells[0] < sheet.shape[1] / 6 < 5 * sheet.shape[1] / 6 < cells[1] + sheet.shape[1] / 6  # first and last column
+    assert (
+        cells[0] < sheet.shape[1] / 6 < 5 * sheet.shape[1] / 6 < cells[1] + sheet.shape[1] / 6
+    )  # first and last column
 
 
 def test_depth_colours_mark_invalid_pixels_black_and_near_warm():

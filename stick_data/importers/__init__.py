@@ -39,7 +39,9 @@ class ImportOptions:
     def key(self, name: str, where: Path) -> layout.TrajectoryKey:
         missing = [flag for flag, v in (("--task", self.task), ("--home", self.home), ("--env", self.env)) if not v]
         if missing:
-            raise ImportFailure(f"{where}: not at <Task>/<Home>/<Env>/<name> under the source; give {', '.join(missing)}")
+            raise ImportFailure(
+                f"{where}: not at <Task>/<Home>/<Env>/<name> under the source; give {', '.join(missing)}"
+            )
         return layout.TrajectoryKey(self.task, self.home, self.env, name, self.val)
 
 
@@ -109,7 +111,9 @@ def import_one(importer: Importer, unit, src: Path, options: ImportOptions) -> I
     return result
 
 
-def import_source(src: str | Path, layout_name: str, options: ImportOptions, progress: bool = True) -> list[ImportResult]:
+def import_source(
+    src: str | Path, layout_name: str, options: ImportOptions, progress: bool = True
+) -> list[ImportResult]:
     src = Path(src)
     importer = IMPORTERS[layout_name]
     try:

@@ -101,7 +101,9 @@ def load(folder: Path, src: Path, options: ImportOptions) -> TrajectoryData:
     except Exception:
         raise ImportFailure(f"{folder / DEPTH}: not an LZFSE stream") from None
     if len(raw) != n * h * w * 4:
-        raise ImportFailure(f"{folder / DEPTH}: {len(raw)} bytes, expected {n} float32 frames of {w}x{h} (the video size)")
+        raise ImportFailure(
+            f"{folder / DEPTH}: {len(raw)} bytes, expected {n} float32 frames of {w}x{h} (the video size)"
+        )
     depth = np.frombuffer(raw, np.float32).reshape(n, h, w)
     warnings = ["head camera streams not imported"] if (folder / HEAD_VIDEO).is_file() else []
     if (h * 4) != (w * 3):
