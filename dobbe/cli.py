@@ -57,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="scene seeds (default: the scene the checkpoint's demonstrations were recorded in, else 0)")  # fmt: skip
     e.add_argument("--out", type=Path, default=None, help="episode logs and report folder (default: none)")
     e.add_argument("--size", default="640x480")
-    e.add_argument("--backend", default="auto", choices=("auto", "torch", "onnx"))
+    e.add_argument("--backend", default="auto", choices=("auto", "torch", "onnx", "onnx-int8", "torch-bf16"),
+                   help="policy.runtime.BACKENDS (auto: the fastest measured within bound, see policy-quantize)")  # fmt: skip
     e.add_argument("--depth-faults", default=None, choices=("lidar", "reflective"))
     e.add_argument("--conditions", default=None, metavar="NAME[,NAME...]|all",
                    help="'another day' conditions (sim.conditions; NAME@SEVERITY, A+B composes, 'all': nominal and "
@@ -68,7 +69,9 @@ def main(argv: list[str] | None = None) -> int:
     _common(s, "runs/suite")
     s.add_argument("--tasks", nargs="+", default=None, help="subset of task families")
     s.add_argument("--results", type=Path, default=RESULTS)
-    a = sub.add_parser("ablate", help="one ablation: " + ", ".join(f"{k} ({v})" for k, v in ABLATIONS.items()))
+    a = sub.add_parser(
+        "ablate", help="one ablation: " + ", ".join(f"{k} ({v.description})" for k, v in ABLATIONS.items())
+    )
     a.add_argument("name", choices=sorted(ABLATIONS))
     _common(a, "runs/ablate")
     a.add_argument("--results", type=Path, default=RESULTS)
@@ -129,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         evaluation = _evaluation(args)
         t0 = time.perf_counter()
         rows = ablate(args.name, args.out, opts, evaluation)
-        body = f"{ABLATIONS[args.name]} on `{opts.task}`.\n\n" + rows_table(rows)
+        body = f"{ABLATIONS[args.name].description} on `{opts.task}`.\n\n" + rows_table(rows)
         if evaluation.cells:
             body += f"\n\n{_cells_note(evaluation)} Wall time {time.perf_counter() - t0:.0f} s."
         on_task = "" if opts.task == DemoOptions.task else f" ({opts.task})"  # one section per ablation and task

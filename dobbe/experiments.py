@@ -10,6 +10,7 @@ import json
 import os
 import platform
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -19,14 +20,6 @@ from .demo import DemoOptions, Stages, build_dataset, encoder_overrides, record_
 from .evaluation import evaluate
 from .intervals import Rate, compare
 from .trials import EPISODES, evaluate_conditions, rates
-
-ABLATIONS = {
-    "depth": "RGB-D vs RGB only",
-    "demos": "6 / 12 / 24 demonstrations",
-    "vinn": "behaviour cloning vs VINN (k-NN over encoder features)",
-    "pretrained": "HPR-pretrained vs randomly initialised encoder (same architecture)",
-    "depth_noise": "clean vs LiDAR-faulty vs reflective-surface depth at test time (policy trained on clean)",
-}
 
 
 @dataclass(frozen=True)
@@ -79,6 +72,86 @@ def _cells(checkpoint: Path, opts: DemoOptions, evaluation: Evaluation, out: Pat
     return {cell: r.as_dict() for cell, r in rates(results).items()}
 
 
+@dataclass
+class AblationRun:
+    """What every ablation shares: the recordings and the full dataset in ``base``, its variants in ``out``."""
+
+    base: Path
+    out: Path
+    opts: DemoOptions
+    evaluation: Evaluation
+    stages: Stages
+    files: list[Path]
+    dataset: Path
+    epochs: list[str]  # the train.epochs override, when the options set one
+
+    def variant(self, label: str, overrides: list[str], dataset: Path | None = None) -> dict:
+        return _variant(self.out, dataset or self.dataset, self.opts, label, [*self.epochs, *overrides], self.stages,
+                        evaluation=self.evaluation)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Ablation:
+    description: str
+    run: Callable[[AblationRun], list[dict]]
+
+
+ABLATIONS: dict[str, Ablation] = {}
+
+
+def ablation(name: str, description: str) -> Callable[[Callable[[AblationRun], list[dict]]], Callable]:
+    """Register ``fn(run) -> rows`` as ``dobbe ablate NAME``."""
+
+    def add(fn: Callable[[AblationRun], list[dict]]) -> Callable[[AblationRun], list[dict]]:
+        ABLATIONS[name] = Ablation(description, fn)
+        return fn
+
+    return add
+
+
+@ablation("depth", "RGB-D vs RGB only")
+def _depth(run: AblationRun) -> list[dict]:
+    return [run.variant(label, [f"model.use_depth={use}"]) for label, use in (("rgb-d", "true"), ("rgb only", "false"))]
+
+
+@ablation("demos", "6 / 12 / 24 demonstrations")
+def _demos(run: AblationRun) -> list[dict]:
+    return [run.variant(f"{n} demos", [], build_dataset(run.base, run.files, run.opts, run.stages, demos=n))
+            for n in (6, 12, run.opts.demos)]  # fmt: skip
+
+
+@ablation("vinn", "behaviour cloning vs VINN (k-NN over encoder features)")
+def _vinn(run: AblationRun) -> list[dict]:
+    return [run.variant(method, [f"method={method}"]) for method in ("bc", "vinn")]
+
+
+@ablation("pretrained", "HPR-pretrained vs randomly initialised encoder (same architecture)")
+def _pretrained(run: AblationRun) -> list[dict]:
+    extra, _ = encoder_overrides(run.opts)
+    if not extra:
+        raise ValueError("the pretrained ablation needs an HPR encoder: run hpr-pretrain (README) to make "
+                         "runs/hpr/hpr_encoder.pt, or pass --encoder-weights")  # fmt: skip
+    return [run.variant("pretrained", extra), run.variant("random init", extra[:1])]  # extra[0]: the architecture
+
+
+@ablation("depth_noise", "clean vs LiDAR-faulty vs reflective-surface depth at test time (policy trained on clean)")
+def _depth_noise(run: AblationRun) -> list[dict]:
+    if run.evaluation.cells:
+        raise ValueError("the depth_noise ablation is the depth_lidar and depth_reflective conditions: run "
+                         "`dobbe eval CKPT --conditions nominal,depth_lidar,depth_reflective`")  # fmt: skip
+    opts, policy_dir = run.opts, run.out / "clean" / "policy"
+    trained = train_policy(run.dataset, policy_dir, run.epochs, run.stages)
+    rows = []
+    for faults in (None, "lidar", "reflective"):
+        episodes = evaluate(policy_dir / "best.pt", opts.task, opts.eval_seeds, opts.starts,
+                            run.out / f"test_{faults or 'clean'}", rgb_size=opts.rgb_size, depth_faults=faults)  # fmt: skip
+        rows.append({"variant": f"test depth: {faults or 'clean'}", "starts": len(episodes), "demos": opts.demos,
+                     "successes": sum(e.result.success for e in episodes),
+                     "train_seconds": round(trained.get("seconds", 0.0), 1),
+                     "end_reasons": [e.result.end_reason for e in episodes]})  # fmt: skip
+    return rows
+
+
 def ablate(name: str, base: Path, opts: DemoOptions, evaluation: Evaluation = Evaluation()) -> list[dict]:
     """Recordings and datasets live in ``base`` and are shared by every ablation; variants in ``base/name``.
     With ``evaluation.cells``, every variant is evaluated on those conditions with intervals."""
@@ -86,46 +159,10 @@ def ablate(name: str, base: Path, opts: DemoOptions, evaluation: Evaluation = Ev
         raise ValueError(f"unknown ablation {name!r}; one of {sorted(ABLATIONS)}")
     stages = Stages()
     files = record_demos(base, opts, stages)
-    dataset = build_dataset(base, files, opts, stages)
-    out = base / name
-    epochs = [f"train.epochs={opts.epochs}"] if opts.epochs else []
-    rows = []
-    if name == "depth":
-        for label, use in (("rgb-d", "true"), ("rgb only", "false")):
-            rows.append(
-                _variant(out, dataset, opts, label, [*epochs, f"model.use_depth={use}"], stages, evaluation=evaluation)
-            )
-    elif name == "demos":
-        for n in (6, 12, opts.demos):
-            data = build_dataset(base, files, opts, stages, demos=n)
-            row = _variant(out, data, opts, f"{n} demos", epochs, stages, evaluation=evaluation)
-            rows.append(row)
-    elif name == "vinn":
-        for method in ("bc", "vinn"):
-            rows.append(
-                _variant(out, dataset, opts, method, [*epochs, f"method={method}"], stages, evaluation=evaluation)
-            )
-    elif name == "pretrained":
-        extra, encoder = encoder_overrides(opts)
-        if not extra:
-            raise ValueError("the pretrained ablation needs an HPR encoder: run hpr-pretrain (README) to make "
-                             "runs/hpr/hpr_encoder.pt, or pass --encoder-weights")  # fmt: skip
-        arch = extra[0]
-        rows.append(_variant(out, dataset, opts, "pretrained", [*epochs, *extra], stages, evaluation=evaluation))
-        rows.append(_variant(out, dataset, opts, "random init", [*epochs, arch], stages, evaluation=evaluation))
-    elif name == "depth_noise":
-        if evaluation.cells:
-            raise ValueError("the depth_noise ablation is the depth_lidar and depth_reflective conditions: run "
-                             "`dobbe eval CKPT --conditions nominal,depth_lidar,depth_reflective`")  # fmt: skip
-        trained = train_policy(dataset, out / "clean" / "policy", epochs, stages)
-        for faults in (None, "lidar", "reflective"):
-            episodes = evaluate(out / "clean" / "policy" / "best.pt", opts.task, opts.eval_seeds, opts.starts,
-                                out / f"test_{faults or 'clean'}", rgb_size=opts.rgb_size, depth_faults=faults)  # fmt: skip
-            rows.append({"variant": f"test depth: {faults or 'clean'}", "starts": len(episodes), "demos": opts.demos,
-                         "successes": sum(e.result.success for e in episodes),
-                         "train_seconds": round(trained.get("seconds", 0.0), 1),
-                         "end_reasons": [e.result.end_reason for e in episodes]})  # fmt: skip
-    return rows
+    run = AblationRun(base=base, out=base / name, opts=opts, evaluation=evaluation, stages=stages, files=files,
+                      dataset=build_dataset(base, files, opts, stages),
+                      epochs=[f"train.epochs={opts.epochs}"] if opts.epochs else [])  # fmt: skip
+    return ABLATIONS[name].run(run)
 
 
 def suite(out: Path, opts: DemoOptions, task_names: list[str] | None = None) -> list[dict]:

@@ -72,7 +72,6 @@ def test_no_policy_kind_string_comparisons_outside_the_registry():
             if path.is_relative_to(ROOT / "policy" / "kinds"):
                 continue
             for n, line in enumerate(path.read_text().splitlines(), 1):
-                # dobbe's ablation named "vinn" compares an ablation's name, not a policy kind
-                if compare.search(line) and "name ==" not in line:
+                if compare.search(line):
                     found.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
     assert not found, found
