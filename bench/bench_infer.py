@@ -1,13 +1,13 @@
 """Policy inference latency at batch 1 on 2 CPU threads: eager fp32 torch (the baseline, same run) against
 channels_last, int8 quantization (dynamic on the FC layers; static FX on the encoder), ONNX Runtime, ONNX
-Runtime with the image preprocessing fused into the graph, and ONNX Runtime int8 static quantization (the
-``onnx-int8`` backend, ``policy.quantize``).
+Runtime with the image preprocessing fused into the graph, ONNX Runtime int8 static quantization (the
+``onnx-int8`` backend, ``policy.quantize``) and the traced bfloat16 graph (the ``torch-bf16`` backend).
 
 Each row times the robot's whole step from a 640x480 uint8 camera frame and a 192x256 depth map to the
 normalized 7-D action: ``policy.preprocess`` (or the fused graph) + network. Random-weight networks (latency
 does not depend on the weights); the action difference is the max over the test frames of |variant - eager
 fp32| in normalized action units (1 = one standard deviation of the training actions). The int8 error that
-matters is measured on trained checkpoints over their validation split (``policy-quantize``): those named in
+matters is measured on trained checkpoints over their validation split (``policy-quantize``, both precisions): those named in
 ``DOBBE_BENCH_TRAINED`` (``CKPT[=DATA_ROOT],...``), else ``runs/demo/policy/best.pt`` when ``make demo`` made it.
 
     .venv/bin/python bench/run_all.py --only infer
@@ -28,10 +28,11 @@ import numpy as np
 import torch
 
 from policy.preprocess import PreprocessConfig, normalize_channels, preprocess_depth, preprocess_rgb, to_unit_float
-from policy.runtime import INT8_BOUND, ONNX_OPSET, build_model, export_onnx
+from policy.runtime import ONNX_OPSET, PRECISION_BOUND, build_model, export_onnx
 
 THREADS = 2
 INT8_ROW = "ONNX Runtime int8 static (`onnx-int8` backend)"
+BF16_ROW = "torch bf16, traced and frozen (`torch-bf16` backend)"
 CALLS, WARMUP = 40, 5
 GOAL_RATIO, GOAL_HZ = 0.6, 30.0
 MODELS = {  # name -> (model config, image size)
@@ -163,12 +164,22 @@ def variants(cfg: dict, size: int, frames: list) -> dict[str, Act]:
 
         return act
 
+    def bf16() -> Act:
+        from policy.runtime import Bf16Model
+
+        model = Bf16Model(_copy(eager, cfg), size, True)
+
+        def act(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+            return model(preprocess_rgb(rgb, pre), preprocess_depth(depth))[0].numpy()
+
+        return act
+
     out: dict[str, Act | str] = {"eager fp32 (baseline)": torch_act(eager)}
     for name, make in (("channels_last fp32", channels_last), ("int8 dynamic (FC layers)", dynamic_int8),
                        ("int8 static FX (encoder)", static_int8),
                        ("ONNX Runtime fp32 (`onnx` backend)", onnx),
                        ("ONNX Runtime fp32, image preprocessing fused", onnx_fused),
-                       (INT8_ROW, onnx_int8)):  # fmt: skip
+                       (INT8_ROW, onnx_int8), (BF16_ROW, bf16)):  # fmt: skip
         try:
             out[name] = make()
         except Exception as e:  # noqa: BLE001 - a build that lacks a backend is a result, not a crash
@@ -224,7 +235,7 @@ def run() -> dict:
                          "max_diff": diff})  # fmt: skip
         results[name] = {"rows": rows, "preprocess_ms": 1e3 * statistics.median(times["(preprocessing alone)"]),
                          "action_scale": float(np.abs(reference).max())}  # fmt: skip
-    return {"latency": results, "trained": trained_int8_errors()}
+    return {"latency": results, "trained": trained_precision_errors()}
 
 
 def trained_checkpoints() -> list[tuple[Path, str | None]]:
@@ -235,20 +246,24 @@ def trained_checkpoints() -> list[tuple[Path, str | None]]:
     return [(demo, None)] if demo.is_file() else []
 
 
-def trained_int8_errors() -> list[dict]:
-    """``policy-quantize`` on each trained checkpoint: the int8 error over its validation split."""
-    from policy.quantize import quantize_checkpoint
+def trained_precision_errors() -> list[dict]:
+    """``policy-quantize`` on each trained checkpoint at each reduced precision: the error over its validation
+    split and both graphs' batch-1 latency."""
+    from policy.quantize import PRECISIONS, quantize_checkpoint
     from policy.runtime import load
 
     rows = []
     for ckpt, root in trained_checkpoints():
-        try:
-            report = quantize_checkpoint(ckpt, root)
-        except ValueError as e:
-            rows.append({"checkpoint": str(ckpt), "error": str(e)})
-            continue
-        model_cfg = load(ckpt).config["model"]
-        rows.append({**report, "model": f"{model_cfg['encoder']} {'RGB-D' if model_cfg['use_depth'] else 'RGB'}"})
+        for precision in PRECISIONS:
+            try:
+                report = quantize_checkpoint(ckpt, root, precision=precision)
+            except ValueError as e:
+                rows.append({"checkpoint": str(ckpt), "error": str(e)})
+                continue
+            cfg = load(ckpt).config
+            size = cfg.get("preprocess", {}).get("image_size", "?")
+            rows.append({**report, "model": f"{cfg['model']['encoder']} {'RGB-D' if cfg['model']['use_depth'] else 'RGB'} "
+                                            f"{size}"})  # fmt: skip
     return rows
 
 
@@ -279,10 +294,12 @@ def markdown(r: dict) -> str:
                          f"{ratio:.2f}x | {row['max_diff']:.1e} | {goal} |")  # fmt: skip
     lines += ["", "`policy.load(path, backend=\"onnx\")` is the fp32 ONNX Runtime path (preprocessing in torch, as in "
               "training; tested equal to torch within 1e-4 of the action scale); `backend=\"onnx-int8\"` runs the graph "
-              "`policy-quantize` made, and `backend=\"auto\"` picks it only when its measured error on the checkpoint's "
-              f"validation split is within {INT8_BOUND} (action std units), else fp32 ONNX, else torch.", ""]  # fmt: skip
-    lines += ["**int8 vs fp32 on trained checkpoints** (`policy-quantize`, whole validation split; per axis max / mean "
-              "|int8 - fp32| in action std units)", ""]  # fmt: skip
+              "`policy-quantize` made, `backend=\"torch-bf16\"` the traced bf16 graph, and `backend=\"auto\"` picks "
+              "the fastest of those whose measured error on the checkpoint's validation split is within "
+              f"{PRECISION_BOUND} (action std units) and that `policy-quantize` timed faster than fp32 ONNX, else fp32 "
+              "ONNX, else torch.", ""]  # fmt: skip
+    lines += ["**Reduced precision vs fp32 on trained checkpoints** (`policy-quantize`, whole validation split; per "
+              "axis max / mean |reduced - fp32| in action std units; batch-1 graph latency timed in turns)", ""]  # fmt: skip
     if not r["trained"]:
         lines += ["No trained checkpoint found: run `make demo` (or set `DOBBE_BENCH_TRAINED=CKPT[=DATA_ROOT]`).", ""]
     for t in r["trained"]:
@@ -290,9 +307,11 @@ def markdown(r: dict) -> str:
             lines += [f"- {t['checkpoint']}: {t['error']}"]
             continue
         axes = list(t["max_normalized"])
-        lines += [f"{t['model']}, {t['samples']} validation samples, {t['calibration_frames']} calibration frames; "
-                  f"gripper command agreement {t['gripper_command_agreement']:.1%}; within the auto bound: "
-                  f"{t['within_bound']}", "",
+        tag = t["precision"]
+        calibration = f", {t['calibration_frames']} calibration frames" if "calibration_frames" in t else ""
+        lines += [f"{t['model']}, **{tag}**: {t['samples']} validation samples{calibration}; gripper command "
+                  f"agreement {t['gripper_command_agreement']:.1%}; within the auto bound: {t['within_bound']}; "
+                  f"batch 1 {tag} {t[f'{tag}_ms']:.1f} ms vs fp32 ONNX {t['fp32_ms']:.1f} ms", "",
                   "| | " + " | ".join(axes) + " |", "| --- |" + " ---: |" * len(axes),
                   "| max | " + " | ".join(f"{t['max_normalized'][a]:.3f}" for a in axes) + " |",
                   "| mean | " + " | ".join(f"{t['mean_normalized'][a]:.4f}" for a in axes) + " |", ""]  # fmt: skip

@@ -51,6 +51,9 @@ class TrainSection:
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
     amp: bool = True  # on CUDA only
+    # bf16 autocast on the CPU: about 3x faster for ResNet34 at 224 where the CPU has AMX or AVX512-BF16
+    # (measured: 28 vs 8.7 images/s fwd+bwd on 2 cores), slower elsewhere; off keeps CPU training in float32.
+    cpu_bf16: bool = False
     resume: Any = None  # path to a last.pt to continue from
 
 

@@ -1,13 +1,19 @@
-"""``policy-quantize CKPT [data.root=ROOT]``: the int8 ONNX backend of a trained checkpoint, with its error measured.
+"""``policy-quantize CKPT [data.root=ROOT] [--precision int8|bf16]``: a reduced-precision backend of a trained
+checkpoint, with its error measured.
 
-ONNX Runtime static quantization (QDQ, per-channel int8 weights, uint8 activations, MinMax calibration) of the
+``int8`` (the ``onnx-int8`` backend): ONNX Runtime static quantization (QDQ, per-channel int8 weights, uint8 activations, MinMax calibration) of the
 convolutions of the checkpoint's exported graph; the depth branch and the FC head stay float32. Calibration
 uses frames of the training split through the policy's own preprocessing; the error is then measured on the
 whole validation split against the float32 graph: per axis, the largest and the mean |int8 - fp32| in action
 standard deviations (normalized units) and in metres / radians, and how often the binarized gripper command
 agrees; and both graphs' batch-1 latency, timed in turns. The result, ``<checkpoint>.<hash>.int8.onnx`` and
-its report ``.int8.json``, sits beside the checkpoint; ``policy.load(backend="onnx-int8")`` runs it, and
-``backend="auto"`` chooses it only when the report says it is within ``INT8_BOUND`` and faster than fp32.
+its report ``.int8.json``, sits beside the checkpoint; ``policy.load(backend="onnx-int8")`` runs it.
+
+``bf16`` (the ``torch-bf16`` backend, ``runtime.Bf16Model``): the network traced in bfloat16; nothing is
+calibrated or stored but the report ``.bf16.json``, measured the same way against the float32 graph.
+
+``backend="auto"`` chooses a reduced precision only when its report says it is within ``PRECISION_BOUND`` and
+faster than fp32 ONNX. Timings are of the machine that ran ``policy-quantize``: run it on the robot's computer.
 """
 
 from __future__ import annotations
@@ -29,7 +35,15 @@ from stick_data.contract import ACTION_AXES, GRIPPER_INDEX
 
 from .data import DataConfig, load_splits
 from .preprocess import preprocess_depth, preprocess_rgb
-from .runtime import INT8_BOUND, OnnxModel, Policy, int8_paths, load, within_int8_bound
+from .runtime import (
+    PRECISION_BOUND,
+    OnnxModel,
+    Policy,
+    int8_paths,
+    load,
+    report_path,
+    within_bound,
+)
 
 CALIBRATION_FRAMES = 64  # spread evenly over the training split
 TIMING_CALLS = 30
@@ -87,14 +101,14 @@ def _quantize(fp32: Path, out: Path, calibration: list[dict[str, np.ndarray]]) -
         write_bytes_atomic(out, staged.read_bytes())
 
 
-def _latency(fp32: OnnxModel, int8: OnnxModel, feed: dict[str, np.ndarray], calls: int = TIMING_CALLS) -> dict:
+def _latency(fp32: OnnxModel, reduced, tag: str, feed: dict[str, np.ndarray], calls: int = TIMING_CALLS) -> dict:
     """Median ms per batch-1 call of each graph, timed in turns (load from other processes hits both alike):
-    ``auto`` takes int8 only where it is also the faster one (for small networks the quantize/dequantize
-    steps can cost more than they save)."""
+    ``auto`` takes a reduced precision only where it is also the faster one (for small networks the
+    quantize/dequantize steps can cost more than they save; bf16 without native kernels is emulated)."""
     tensors = [torch.from_numpy(feed[k][:1]) for k in ("image", "depth16") if k in feed]
-    times: dict[str, list[float]] = {"fp32_ms": [], "int8_ms": []}
+    times: dict[str, list[float]] = {"fp32_ms": [], f"{tag}_ms": []}
     for i in range(calls + 3):
-        for name, model in (("fp32_ms", fp32), ("int8_ms", int8)):
+        for name, model in (("fp32_ms", fp32), (f"{tag}_ms", reduced)):
             t0 = time.perf_counter()
             model(*tensors)
             if i >= 3:  # warm-up calls
@@ -102,9 +116,9 @@ def _latency(fp32: OnnxModel, int8: OnnxModel, feed: dict[str, np.ndarray], call
     return {name: float(np.median(v)) for name, v in times.items()}
 
 
-def error_report(fp32: np.ndarray, int8: np.ndarray, std: np.ndarray) -> dict:
-    """Per-axis max/mean |int8 - fp32| of normalized (B, 7) outputs, in std units and de-normalized units."""
-    diff = np.abs(int8 - fp32)
+def error_report(fp32: np.ndarray, reduced: np.ndarray, std: np.ndarray) -> dict:
+    """Per-axis max/mean |reduced - fp32| of normalized (B, 7) outputs, in std units and de-normalized units."""
+    diff = np.abs(reduced - fp32)
     raw = diff * std
     report = {
         "samples": len(diff),
@@ -112,41 +126,56 @@ def error_report(fp32: np.ndarray, int8: np.ndarray, std: np.ndarray) -> dict:
         "mean_normalized": dict(zip(ACTION_AXES, diff.mean(0).tolist(), strict=True)),
         "max_raw": dict(zip(ACTION_AXES, raw.max(0).tolist(), strict=True)),
         "mean_raw": dict(zip(ACTION_AXES, raw.mean(0).tolist(), strict=True)),
-        "bound": INT8_BOUND,
+        "bound": PRECISION_BOUND,
     }
-    report["within_bound"] = within_int8_bound(report)
+    report["within_bound"] = within_bound(report)
     return report
 
 
-def quantize_checkpoint(checkpoint: str | os.PathLike, root: str | None = None,
-                        calibration_frames: int = CALIBRATION_FRAMES) -> dict:  # fmt: skip
-    """Write the int8 graph and its error report beside ``checkpoint``; returns the report."""
-    checkpoint = Path(checkpoint)
-    p = load(checkpoint, backend="onnx")  # exports (or reuses) the float32 graph
-    train, val = _splits(p, root)
+def _int8(p: Policy, checkpoint: Path, train, calibration_frames: int) -> tuple[OnnxModel, dict]:
     picks = np.linspace(0, len(train) - 1, min(calibration_frames, len(train))).round().astype(int)
     calibration = []
     for start in range(0, len(picks), 8):
         rgb, depth = _samples(train, picks[start : start + 8])
         calibration.append(_feeds(p, rgb, depth))
-    onnx_path, report_path = int8_paths(checkpoint)
+    onnx_path, _ = int8_paths(checkpoint)
     _quantize(p.model.path, onnx_path, calibration)
-    int8 = OnnxModel(onnx_path)
-    out_fp32, out_int8 = [], []
+    return OnnxModel(onnx_path), {"calibration_frames": len(picks), "onnx": onnx_path.name}
+
+
+def _bf16(p: Policy, checkpoint: Path, train, calibration_frames: int):
+    return load(checkpoint, backend="torch-bf16").model, {}
+
+
+# runtime.REDUCED_PRECISION's tags -> (policy, checkpoint, train split, frames) -> (model, notes for the report)
+PRECISIONS = {"int8": _int8, "bf16": _bf16}
+
+
+def quantize_checkpoint(checkpoint: str | os.PathLike, root: str | None = None,
+                        calibration_frames: int = CALIBRATION_FRAMES, precision: str = "int8") -> dict:  # fmt: skip
+    """Build the ``precision`` backend of ``checkpoint`` (int8: its graph, beside it), measure it against fp32
+    over the validation split and write the report beside the checkpoint; returns the report."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; expected one of {sorted(PRECISIONS)}")
+    checkpoint = Path(checkpoint)
+    p = load(checkpoint, backend="onnx")  # exports (or reuses) the float32 graph
+    train, val = _splits(p, root)
+    reduced, notes = PRECISIONS[precision](p, checkpoint, train, calibration_frames)
+    out_fp32, out_reduced = [], []
     for start in range(0, len(val), BATCH):
         rgb, depth = _samples(val, range(start, min(start + BATCH, len(val))))
         feed = _feeds(p, rgb, depth)
         tensors = [torch.from_numpy(feed[k]) for k in ("image", "depth16") if k in feed]
         out_fp32.append(p.model(*tensors).numpy())
-        out_int8.append(int8(*tensors).numpy())
-    fp32, q = np.concatenate(out_fp32), np.concatenate(out_int8)
+        out_reduced.append(reduced(*tensors).numpy())
+    fp32, q = np.concatenate(out_fp32), np.concatenate(out_reduced)
     report = error_report(fp32, q, p.stats.std)
     closed_fp32 = p.stats.denormalize(fp32)[:, GRIPPER_INDEX] < p.gripper_threshold
-    closed_int8 = p.stats.denormalize(q)[:, GRIPPER_INDEX] < p.gripper_threshold
-    report["gripper_command_agreement"] = float(np.mean(closed_fp32 == closed_int8))
-    report.update(_latency(p.model, int8, feed), checkpoint=str(checkpoint), calibration_frames=len(picks),
-                  onnx=onnx_path.name)  # fmt: skip
-    write_bytes_atomic(report_path, (json.dumps(report, indent=1) + "\n").encode())
+    closed_reduced = p.stats.denormalize(q)[:, GRIPPER_INDEX] < p.gripper_threshold
+    report["gripper_command_agreement"] = float(np.mean(closed_fp32 == closed_reduced))
+    report.update(_latency(p.model, reduced, precision, feed), precision=precision, checkpoint=str(checkpoint),
+                  **notes)  # fmt: skip
+    write_bytes_atomic(report_path(checkpoint, precision), (json.dumps(report, indent=1) + "\n").encode())
     return report
 
 
@@ -154,19 +183,22 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="policy-quantize", description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint", type=Path)
     ap.add_argument("overrides", nargs="*", help="data.root=ROOT (default: the training root)")
-    ap.add_argument("--calibration-frames", type=int, default=CALIBRATION_FRAMES)
+    ap.add_argument("--calibration-frames", type=int, default=CALIBRATION_FRAMES, help="int8 only")
+    ap.add_argument("--precision", choices=sorted(PRECISIONS), default="int8",
+                    help="int8: the onnx-int8 backend; bf16: the torch-bf16 backend")  # fmt: skip
     args = ap.parse_args(argv)
     root = next((o.partition("=")[2] for o in args.overrides if o.startswith("data.root=")), None)
+    tag = args.precision
     try:
-        report = quantize_checkpoint(args.checkpoint, root, args.calibration_frames)
+        report = quantize_checkpoint(args.checkpoint, root, args.calibration_frames, precision=tag)
     except ValueError as e:
         print(f"policy-quantize: {args.checkpoint}: {e}", file=sys.stderr)
         return 2
-    print(f"{report['samples']} validation samples, int8 vs fp32 (action std units): "
+    print(f"{report['samples']} validation samples, {tag} vs fp32 (action std units): "
           + ", ".join(f"{a} max {report['max_normalized'][a]:.3f} mean {report['mean_normalized'][a]:.3f}"
                       for a in ACTION_AXES))  # fmt: skip
     print(f"gripper command agreement {report['gripper_command_agreement']:.1%}; within the auto bound "
-          f"{INT8_BOUND}: {report['within_bound']}; batch 1: int8 {report['int8_ms']:.1f} ms, fp32 "
+          f"{PRECISION_BOUND}: {report['within_bound']}; batch 1: {tag} {report[f'{tag}_ms']:.1f} ms, fp32 "
           f"{report['fp32_ms']:.1f} ms")  # fmt: skip
     return 0
 

@@ -28,17 +28,20 @@ from .data import ActionStats
 from .kinds import PolicyKind, kind_for
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
 
-BACKENDS = ("torch", "onnx", "onnx-int8", "auto")  # auto: the fastest that applies, is installed and is within bound
+BACKENDS = ("torch", "onnx", "onnx-int8", "torch-bf16", "auto")  # auto: the fastest that applies and is within bound
+# The reduced-precision backends, each with the tag of the error report ``policy-quantize --precision TAG``
+# writes beside the checkpoint: ``auto`` considers one only once that report exists.
+REDUCED_PRECISION = {"onnx-int8": "int8", "torch-bf16": "bf16"}
 ONNX_THREADS = 2  # the robot's CPU budget (intra-op threads)
 ONNX_OPSET = 17
 # |onnx - torch| <= ONNX_TOLERANCE * (1 + |action|) per normalized action value, i.e. about 1e-4 of the
 # action scale (the per-axis std): float32 reassociation differences, no approximation.
 ONNX_TOLERANCE = 1e-4
-# ``auto`` runs the int8 graph only when its report (``policy-quantize``) shows, over the validation split,
+# ``auto`` runs a reduced-precision backend only when its report (``policy-quantize``) shows, over the validation split,
 # every |int8 - fp32| below ``max_normalized`` and every axis's mean below ``mean_normalized``, in action
 # standard deviations: a fifth of a std at worst, a fiftieth on average, well inside the spread of the
 # training actions themselves.
-INT8_BOUND = {"max_normalized": 0.2, "mean_normalized": 0.02}
+PRECISION_BOUND = {"max_normalized": 0.2, "mean_normalized": 0.02}
 
 
 def build_model(method: str | dict, model_cfg: dict) -> torch.nn.Module:
@@ -104,6 +107,43 @@ class OnnxModel:
         return torch.from_numpy(self.session.run(None, feed)[0])
 
 
+class Bf16Model:
+    """A kind's exported network run in bfloat16 by torch: traced under CPU autocast with channels-last weights
+    and frozen (TorchScript folds BatchNorm and lets oneDNN pick its bf16 kernels, AMX where the CPU has it).
+    Called like the module it replaces; returns float32 normalized actions. Convolutions and matrix products
+    round to bf16 (8 significant bits), so its actions differ from fp32: ``policy-quantize --precision bf16``
+    measures by how much on a checkpoint's validation split."""
+
+    def __init__(self, module: torch.nn.Module, image_size: int, use_depth: bool) -> None:
+        import copy
+
+        module = copy.deepcopy(module).cpu().eval().requires_grad_(False).to(memory_format=torch.channels_last)
+        example = self._inputs(torch.zeros(1, 3, image_size, image_size),
+                               torch.zeros(1, DEPTH_FEATURES) if use_depth else None)  # fmt: skip
+        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the tracer's notes on shape checks it records as constants
+            self.graph = torch.jit.freeze(torch.jit.trace(module, example))
+            for _ in range(2):  # the profiling executor specialises on the first calls
+                self.graph(*example)
+
+    @staticmethod
+    def _inputs(image: torch.Tensor, depth16: torch.Tensor | None) -> tuple[torch.Tensor, ...]:
+        image = image.detach().cpu().float().contiguous(memory_format=torch.channels_last)
+        return (image,) if depth16 is None else (image, depth16.detach().cpu().float())
+
+    def __call__(self, image: torch.Tensor, depth16: torch.Tensor | None = None) -> torch.Tensor:
+        with torch.no_grad():
+            return self.graph(*self._inputs(image, depth16)).float()
+
+
+def bf16_supported() -> bool:
+    """Whether oneDNN has native bf16 kernels on this CPU (AVX512-BF16 or AMX); elsewhere bf16 is emulated, slower."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
 def export_onnx(model: torch.nn.Module, image_size: int, use_depth: bool, out: str | os.PathLike) -> Path:
     """Export a BC network (batch dimension dynamic) to ``out``, atomically (a temporary file renamed into place)."""
     out = Path(out)
@@ -155,20 +195,32 @@ def _onnx_model(path: Path, model: torch.nn.Module, pre: PreprocessConfig) -> On
     return OnnxModel(target)
 
 
+def report_path(checkpoint_path: str | os.PathLike, tag: str) -> Path:
+    """``<checkpoint>.<hash>.<tag>.json``: the error report ``policy-quantize --precision TAG`` writes."""
+    stem = onnx_cache_path(checkpoint_path).with_suffix("")
+    return stem.with_name(f"{stem.name}.{tag}.json")
+
+
 def int8_paths(checkpoint_path: str | os.PathLike) -> tuple[Path, Path]:
     """(``<checkpoint>.<hash>.int8.onnx``, its error report ``.int8.json``), as ``policy-quantize`` writes them."""
-    stem = onnx_cache_path(checkpoint_path).with_suffix("")
-    return stem.with_name(stem.name + ".int8.onnx"), stem.with_name(stem.name + ".int8.json")
+    report = report_path(checkpoint_path, "int8")
+    return report.with_suffix(".onnx"), report
+
+
+def precision_report(checkpoint_path: str | os.PathLike, tag: str) -> dict | None:
+    """The measured error of this checkpoint content at a reduced precision (``int8``: its graph must exist too),
+    or None when ``policy-quantize`` never measured it."""
+    report = report_path(checkpoint_path, tag)
+    if not report.is_file() or (tag == "int8" and not int8_paths(checkpoint_path)[0].is_file()):
+        return None
+    import json
+
+    return json.loads(report.read_text())
 
 
 def int8_report(checkpoint_path: str | os.PathLike) -> dict | None:
     """The measured error of this checkpoint content's int8 graph, or None when it was never quantized."""
-    onnx_path, report_path = int8_paths(checkpoint_path)
-    if not (onnx_path.is_file() and report_path.is_file()):
-        return None
-    import json
-
-    return json.loads(report_path.read_text())
+    return precision_report(checkpoint_path, "int8")
 
 
 def _onnx_installed() -> bool:
@@ -183,31 +235,44 @@ def kind_of(payload: dict) -> PolicyKind:
     return kind_for(method if isinstance(method, dict) else payload["method"])
 
 
+def _usable_here(backend: str) -> bool:
+    return bf16_supported() if backend == "torch-bf16" else _onnx_installed()
+
+
 def _fastest_backend(path: str | os.PathLike, exportable: bool, cpu: bool) -> str:
-    """int8 when its report (``policy-quantize``) measured it within ``INT8_BOUND`` and faster than fp32 on this
-    machine (ResNet34 at 224: about 3x, bench/bench_infer.py), then fp32 ONNX (about 2x eager torch), then torch."""
-    if not (exportable and cpu and _onnx_installed()):
+    """Of the reduced-precision backends whose report (``policy-quantize``) measured them within ``PRECISION_BOUND``
+    and faster than fp32 ONNX, the fastest (ResNet34 RGB-D 224 on AMX cores: bf16 about 2x, bench/bench_infer.py);
+    else fp32 ONNX (about 2x eager torch); else torch."""
+    if not (exportable and cpu):
         return "torch"
-    report = int8_report(path)
-    faster = report is not None and report.get("int8_ms", float("inf")) < report.get("fp32_ms", 0.0)
-    return "onnx-int8" if faster and within_int8_bound(report) else "onnx"
+    timed = []
+    for backend, tag in REDUCED_PRECISION.items():
+        report = precision_report(path, tag)
+        if report is None or not within_bound(report) or not _usable_here(backend):
+            continue
+        ms = report.get(f"{tag}_ms", float("inf"))
+        if ms < report.get("fp32_ms", 0.0):
+            timed.append((ms, backend))
+    if timed:
+        return min(timed)[1]
+    return "onnx" if _onnx_installed() else "torch"
 
 
-def within_int8_bound(report: dict | None) -> bool:
-    """Whether a ``policy-quantize`` report meets ``INT8_BOUND`` (checked now, whatever bound it was written with)."""
+def within_bound(report: dict | None) -> bool:
+    """Whether a ``policy-quantize`` report meets ``PRECISION_BOUND`` (checked now, whatever bound it was written with)."""
     if report is None:
         return False
-    return (max(report["max_normalized"].values()) <= INT8_BOUND["max_normalized"]
-            and max(report["mean_normalized"].values()) <= INT8_BOUND["mean_normalized"])  # fmt: skip
+    return (max(report["max_normalized"].values()) <= PRECISION_BOUND["max_normalized"]
+            and max(report["mean_normalized"].values()) <= PRECISION_BOUND["mean_normalized"])  # fmt: skip
 
 
 def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: str = "torch") -> Policy:
     """A ``Policy`` from a checkpoint of ours or an original Dobb-E one (``checkpoint.read`` tells them apart).
 
     ``backend="onnx"`` runs the kind's exported graph with ONNX Runtime on the CPU, ``"onnx-int8"`` its int8
-    graph from ``policy-quantize``; ``backend="auto"`` picks the fastest of those that applies (an exported
-    graph, the CPU, onnxruntime installed; int8 only when its measured error is within ``INT8_BOUND`` and it
-    was measured faster than fp32)."""
+    graph from ``policy-quantize``, ``"torch-bf16"`` the graph in bfloat16 (``Bf16Model``); ``backend="auto"``
+    picks the fastest of those that applies (an exported graph, the CPU; a reduced precision only when
+    ``policy-quantize`` measured its error within ``PRECISION_BOUND`` and it faster than fp32 ONNX)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     payload = checkpoint.read(path, map_location=device)
@@ -225,6 +290,8 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: s
         if int8_report(path) is None:
             raise ValueError(f"{path}: no int8 graph for this checkpoint: run `policy-quantize {path}` first")
         model, device = OnnxModel(int8_paths(path)[0]), "cpu"
+    elif backend == "torch-bf16":
+        model, device = Bf16Model(exported, pre.image_size, pre.use_depth), "cpu"
     return Policy(
         kind=kind,
         model=model,

@@ -90,3 +90,47 @@ def test_unknown_backend_is_refused(tmp_path):
 
 def test_auto_backend_picks_onnx_for_bc_on_the_cpu(tmp_path):
     assert policy.load(make_checkpoint(tmp_path / "best.pt"), backend="auto").backend == "onnx"
+
+
+@pytest.mark.parametrize("use_depth", [True, False])
+def test_bf16_backend_rounds_but_stays_close_to_fp32(tmp_path, use_depth):
+    path = make_checkpoint(tmp_path / "best.pt", use_depth=use_depth)
+    fp32, bf16 = policy.load(path), policy.load(path, backend="torch-bf16")
+    assert bf16.backend == "torch-bf16"
+    rgb, depth = frames(5)
+    d = depth if use_depth else None
+    ref, low = normalized(fp32.act_batch(rgb, d)), normalized(bf16.act_batch(rgb, d))
+    assert low.shape == (5, 7)
+    spread = np.ptp(ref, axis=0).max()
+    diff = np.abs(low - ref).max()
+    assert 0 < diff < 0.05 * max(spread, 1.0)  # rounded (not the fp32 graph), yet close
+    one = bf16.act(rgb[3], None if d is None else d[3])  # batch 1 through the same traced graph
+    np.testing.assert_allclose(normalized(one), low[3], atol=1e-2 * max(spread, 1.0))
+
+
+def test_auto_takes_the_fastest_reduced_precision_within_bound(tmp_path, monkeypatch):
+    import json
+
+    from policy import runtime
+
+    path = make_checkpoint(tmp_path / "best.pt")
+    policy.load(path, backend="onnx")
+    monkeypatch.setattr(runtime, "bf16_supported", lambda: True)
+    close = {a: 0.01 for a in ("x", "y", "z", "rx", "ry", "rz", "gripper")}
+    report = {"max_normalized": close, "mean_normalized": close, "fp32_ms": 10.0}
+
+    def write(tag: str, **over) -> None:
+        runtime.report_path(path, tag).write_text(json.dumps({**report, **over}))
+
+    assert policy.load(path, backend="auto").backend == "onnx"  # nothing measured yet
+    write("bf16", bf16_ms=6.0)
+    assert policy.load(path, backend="auto").backend == "torch-bf16"
+    write("int8", int8_ms=4.0)  # a report without its graph does not count
+    assert policy.load(path, backend="auto").backend == "torch-bf16"
+    write("bf16", bf16_ms=12.0)  # slower than fp32 here
+    assert policy.load(path, backend="auto").backend == "onnx"
+    write("bf16", bf16_ms=6.0, max_normalized={**close, "rz": 0.5})  # out of bound
+    assert policy.load(path, backend="auto").backend == "onnx"
+    write("bf16", bf16_ms=6.0)
+    monkeypatch.setattr(runtime, "bf16_supported", lambda: False)  # no native bf16 kernels on this CPU
+    assert policy.load(path, backend="auto").backend == "onnx"

@@ -117,7 +117,7 @@ def test_policy_eval_and_hydra_cli(trained, dataset, tmp_path):
 
 def test_int8_backend_is_offered_with_its_measured_error(trained, dataset):
     from policy.quantize import quantize_checkpoint
-    from policy.runtime import INT8_BOUND, int8_paths
+    from policy.runtime import PRECISION_BOUND, int8_paths
 
     _, out = trained
     report = quantize_checkpoint(out / "best.pt")
@@ -134,7 +134,7 @@ def test_int8_backend_is_offered_with_its_measured_error(trained, dataset):
     rgb = rng.integers(0, 256, (4, 256, 256, 3), dtype=np.uint8)
     depth = rng.uniform(0.2, 2.0, (4, 192, 256)).astype(np.float32)
     diff = np.abs(fp32.stats.normalize(int8.act_batch(rgb, depth)) - fp32.stats.normalize(fp32.act_batch(rgb, depth)))
-    assert 0 < diff.max() < 5 * INT8_BOUND["max_normalized"]  # quantized, and close (even off the training frames)
+    assert 0 < diff.max() < 5 * PRECISION_BOUND["max_normalized"]  # quantized, and close (even off the training frames)
     slower = {**faster, "int8_ms": 3.0}
     report_path.write_text(json.dumps(slower))
     assert policy.load(out / "best.pt", backend="auto").backend == "onnx"  # slower here: not chosen
@@ -144,3 +144,15 @@ def test_int8_backend_is_offered_with_its_measured_error(trained, dataset):
     report_path.unlink()
     with pytest.raises(ValueError, match="run `policy-quantize"):
         policy.load(out / "best.pt", backend="onnx-int8")
+
+
+def test_bf16_backend_error_is_measured_on_the_validation_split(trained):
+    from policy.quantize import quantize_checkpoint
+    from policy.runtime import precision_report
+
+    _, out = trained
+    report = quantize_checkpoint(out / "best.pt", precision="bf16")
+    assert report["precision"] == "bf16" and report["samples"] > 50
+    assert 0 < max(report["max_normalized"].values()) and report["within_bound"], report
+    assert report["bf16_ms"] > 0 and report["fp32_ms"] > 0 and report["gripper_command_agreement"] >= 0.95
+    assert precision_report(out / "best.pt", "bf16") == json.loads(json.dumps(report))

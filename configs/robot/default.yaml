@@ -14,7 +14,7 @@ first_start: 0
 interactive: false      # true: keyboard commands (home, start I, step, run N, stop, status, quit)
 gripper_threshold: null # null: the checkpoint's
 device: cpu             # where the policy runs (cpu | cuda)
-policy_backend: auto    # auto (onnx for BC on the CPU when onnx/onnxruntime are installed) | torch | onnx
+policy_backend: auto    # auto (the fastest policy-quantize measured within bound, else onnx, else torch) | torch | onnx | onnx-int8 | torch-bf16
 threads: 2              # torch CPU threads for inference
 rgb_size: [640, 480]    # sim camera render size (the iPhone's 4:3 landscape)
 sim_depth_faults: null  # null | lidar | reflective: corrupt the sim camera's depth (robustness checks)
