@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import policy
 from policy import checkpoint, train
@@ -86,6 +87,13 @@ def test_resume_continues_from_the_last_epoch(trained, dataset, tmp_path):
     summary = train.run(cfg)
     assert [h["epoch"] for h in summary["history"]] == list(range(1, 10))
     assert checkpoint.read(tmp_path / "last.pt")["epoch"] == 8
+
+
+def test_cpu_bf16_autocast_trains_too(dataset, tmp_path):
+    summary = train.run(config(dataset, tmp_path, **{"train.epochs": 3, "train.cpu_bf16": True}))
+    assert summary["best_val_loss"] < 0.8 * summary["predict_the_mean_val_loss"], summary
+    weights = checkpoint.read(tmp_path / "best.pt")["model"]
+    assert all(w.dtype != torch.bfloat16 for w in weights.values())  # autocast: the weights stay float32
 
 
 def test_vinn_fits_and_acts(dataset, tmp_path):
