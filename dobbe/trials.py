@@ -114,20 +114,14 @@ def run_episode(job: EpisodeJob) -> dict:
 
 
 def sim_session(env, acting, kinematics, task: str):
-    """The robot server's session around a prepared simulated Stretch (the loop, planner and safety of
-    ``robot_server.runner.build_session``) that keeps the worker's policy."""
+    """The robot server's session (default safety, nothing recorded) around a prepared simulated Stretch,
+    keeping the worker's policy and kinematics."""
     from robot_server.backends.sim import SimCamera, SimRobot
-    from robot_server.loop import ControlLoop
-    from robot_server.planner import MotionPlanner
-    from robot_server.runner import Session
-    from robot_server.safety import SafetyConfig
+    from robot_server.runner import assemble_session
 
-    robot, camera = SimRobot(env), SimCamera(env)
-    planner = MotionPlanner(kinematics, acting.axis_change, acting.gripper_threshold, SafetyConfig.from_dict(None))
-    loop = ControlLoop(robot, camera, acting, planner, kinematics)
-
+    robot = SimRobot(env)
     # a loaded policy has no close(): the session's close leaves it to the worker's next episode
-    return Session(robot, camera, acting, loop, robot.success, None, task)
+    return assemble_session({"task": task, "record": False}, acting, robot, SimCamera(env), robot.success, kinematics)
 
 
 def plan(checkpoint: Path, task: str, seed: int, cells: list[str], episodes: int, out: Path,

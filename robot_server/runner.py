@@ -74,17 +74,34 @@ def build_robot_and_camera(cfg: dict) -> tuple[Robot, Camera, Callable[[], bool]
     return setup.robot, camera, setup.judge
 
 
-def build_session(cfg: dict) -> Session:
-    safety = SafetyConfig.from_dict(cfg.get("safety"))
-    acting = build_policy(cfg)
-    robot, camera, judge = build_robot_and_camera(cfg)
-    kinematics = StretchKinematics()
+def build_kinematics(cfg: dict) -> StretchKinematics:
+    """IK on the URDF with the phone where ``mount`` (a ``robot-server calibrate-mount`` mount.json) measured
+    it, else at the design's mount pose (``hardware.DOBBE_MOUNT``)."""
+    if not cfg.get("mount"):
+        return StretchKinematics()
+    from hardware import IPhoneMount
+    from hardware.stretch.urdf import build_urdf
+
+    return StretchKinematics(urdf=build_urdf(IPhoneMount.load(cfg["mount"])))
+
+
+def assemble_session(cfg: dict, acting: ActingPolicy, robot: Robot, camera: Camera, judge: Callable[[], bool] | None,
+                     kinematics: StretchKinematics | None = None) -> Session:  # fmt: skip
+    """The loop, planner and safety around a policy, a robot and its camera, as the config sets them."""
+    kinematics = kinematics if kinematics is not None else build_kinematics(cfg)
     threshold = cfg.get("gripper_threshold")
     threshold = acting.gripper_threshold if threshold is None else float(threshold)
-    planner = MotionPlanner(kinematics, acting.axis_change, threshold, safety)
+    planner = MotionPlanner(kinematics, acting.axis_change, threshold, SafetyConfig.from_dict(cfg.get("safety")))
     loop = ControlLoop(robot, camera, acting, planner, kinematics)
     log_dir = Path(cfg["log_dir"]) if cfg.get("record", True) and cfg.get("log_dir") else None
     return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")))
+
+
+def build_session(cfg: dict) -> Session:
+    kinematics = build_kinematics(cfg)  # first: a bad mount file fails before the robot is opened
+    acting = build_policy(cfg)
+    robot, camera, judge = build_robot_and_camera(cfg)
+    return assemble_session(cfg, acting, robot, camera, judge, kinematics)
 
 
 def run_one(session: Session, start: int, number: int, ask: Callable[[str], str] = input,

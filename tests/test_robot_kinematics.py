@@ -161,3 +161,25 @@ def test_cli_writes_the_urdf(tmp_path):
     robot = yourdfpy.URDF.load(str(out), build_scene_graph=False, load_meshes=False).robot
     names = {j.name for j in robot.joints}
     assert {"joint_base_x", "joint_iphone"} <= names
+
+
+def test_a_calibrated_mount_file_moves_the_camera_the_ik_uses(kin, tmp_path):
+    import json
+
+    from hardware import IPhoneMount
+    from robot_server.runner import build_kinematics
+
+    knocked = np.array(DOBBE_MOUNT.transform())
+    knocked[:3, 3] += (0.004, -0.002, 0.001)
+    mount = IPhoneMount.from_transform(knocked, DOBBE_MOUNT.parent_link)
+    path = tmp_path / "mount.json"
+    path.write_text(json.dumps({"mount": {"parent_link": mount.parent_link, "xyz": mount.xyz, "rpy": mount.rpy}}))
+    q = q_from_state(StretchJointState(0.0, 0.8, 0.2, 0.1, -0.2, 0.05))
+    nominal, calibrated = build_kinematics({}).fk(q), build_kinematics({"mount": str(path)}).fk(q)
+    np.testing.assert_allclose(nominal, kin.fk(q), atol=1e-12)
+    wrist_offset = np.linalg.inv(nominal) @ calibrated  # camera to camera: the knock, seen from the camera
+    expected = np.linalg.inv(DOBBE_MOUNT.transform()) @ knocked
+    np.testing.assert_allclose(wrist_offset, expected, atol=1e-6)
+    path.write_text("{}")
+    with pytest.raises(ValueError, match="not a calibrated mount file"):
+        build_kinematics({"mount": str(path)})
