@@ -8,7 +8,8 @@ normalized 7-D action: ``policy.preprocess`` (or the fused graph) + network. Ran
 does not depend on the weights); the action difference is the max over the test frames of |variant - eager
 fp32| in normalized action units (1 = one standard deviation of the training actions). The int8 error that
 matters is measured on trained checkpoints over their validation split (``policy-quantize``, both precisions): those named in
-``DOBBE_BENCH_TRAINED`` (``CKPT[=DATA_ROOT],...``), else ``runs/demo/policy/best.pt`` when ``make demo`` made it.
+``DOBBE_BENCH_TRAINED`` (``CKPT[=DATA_ROOT],...``), else those of ``TRAINED`` that exist: the ``make demo``
+policy and a ResNet34 RGB-D 224 trained on the demo's dataset (the command is beside ``TRAINED``).
 
     .venv/bin/python bench/run_all.py --only infer
 """
@@ -201,11 +202,14 @@ def _model_frame(rgb: np.ndarray, size: int) -> np.ndarray:
 
 
 def time_round_robin(acts: dict[str, Act], frames: list) -> dict[str, list[float]]:
-    """Seconds per call of each variant, timed in turns (one call of every variant per round), so that load
-    from other processes on a shared machine falls on all variants alike."""
+    """Seconds per call of each variant, timed in turns (one timed call of every variant per round), so that
+    load from other processes on a shared machine falls on all variants alike. Each timed call follows an
+    untimed one of the same variant: ONNX Runtime's threads spin-wait after a run, and would slow whichever
+    variant is called next (a robot runs one backend and never sees that)."""
     times: dict[str, list[float]] = {name: [] for name in acts}
     for i in range(WARMUP + CALLS):
         for name, act in acts.items():
+            act(*frames[i % len(frames)])
             t0 = time.perf_counter()
             act(*frames[i % len(frames)])
             if i >= WARMUP:
@@ -238,12 +242,19 @@ def run() -> dict:
     return {"latency": results, "trained": trained_precision_errors()}
 
 
+# The default trained checkpoints. runs/r34 is ResNet34 RGB-D at 224 from scratch on the demo's dataset,
+# bf16 autocast (about 20 minutes on 2 AMX cores):
+#   policy-train --config-name cpu data.root=runs/demo/dataset out_dir=runs/r34/policy model.encoder=resnet34 \
+#     preprocess.image_size=224 train.cpu_bf16=true train.lr=3e-4 train.epochs=8
+TRAINED = ("runs/demo/policy/best.pt", "runs/r34/policy/best.pt")
+
+
 def trained_checkpoints() -> list[tuple[Path, str | None]]:
     spec = os.environ.get("DOBBE_BENCH_TRAINED")
     if spec:
         return [(Path(c), r or None) for c, _, r in (item.partition("=") for item in spec.split(",") if item)]
-    demo = Path(__file__).resolve().parent.parent / "runs" / "demo" / "policy" / "best.pt"
-    return [(demo, None)] if demo.is_file() else []
+    root = Path(__file__).resolve().parent.parent
+    return [(root / c, None) for c in TRAINED if (root / c).is_file()]
 
 
 def trained_precision_errors() -> list[dict]:

@@ -109,6 +109,7 @@ def _latency(fp32: OnnxModel, reduced, tag: str, feed: dict[str, np.ndarray], ca
     times: dict[str, list[float]] = {"fp32_ms": [], f"{tag}_ms": []}
     for i in range(calls + 3):
         for name, model in (("fp32_ms", fp32), (f"{tag}_ms", reduced)):
+            model(*tensors)  # untimed: ONNX Runtime's threads spin-wait after a run and would slow the other's call
             t0 = time.perf_counter()
             model(*tensors)
             if i >= 3:  # warm-up calls
