@@ -7,8 +7,9 @@ orientation (portrait frames turned clockwise, as the converter turns them) as R
 224))`` on the PIL image, ``ToTensor`` and ImageNet mean/std; one opening per frame, no filtering.
 
 ``pil_resize`` is Pillow's own bilinear resize (the original's bytes by construction, and 15x faster here than
-re-stating its fixed-point arithmetic in torch). Inference runs batched on ONNX Runtime (2x eager torch on 2
-threads) when it is installed, torch otherwise.
+re-stating its fixed-point arithmetic in torch). The resize and the normalization run per frame in the
+converter's decoding threads; inference runs batched on ONNX Runtime (2x eager torch on 2 threads, its idle
+threads not spin-waiting so the decoders keep their cores) when it is installed, torch otherwise.
 """
 
 from __future__ import annotations
@@ -46,12 +47,18 @@ def pil_resize(rgb: np.ndarray, size: tuple[int, int] = (INPUT_SIZE, INPUT_SIZE)
     return np.asarray(Image.fromarray(np.ascontiguousarray(rgb)).resize((out_w, out_h), Image.BILINEAR))
 
 
-def normalize(frames: np.ndarray) -> torch.Tensor:
-    """(B, 224, 224, 3) uint8 -> (B, 3, 224, 224) float32: ``ToTensor`` then ImageNet ``Normalize``."""
-    x = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float().div_(255.0)
-    mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
-    std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
-    return ((x - mean) / std).contiguous()
+_MEAN = np.array(IMAGENET_MEAN, np.float32).reshape(3, 1, 1)
+_STD = np.array(IMAGENET_STD, np.float32).reshape(3, 1, 1)
+
+
+def normalize_frame(frame: np.ndarray) -> np.ndarray:
+    """(224, 224, 3) uint8 -> (3, 224, 224) float32: ``ToTensor`` then ImageNet ``Normalize``, in float32 as
+    torchvision computes them (numpy, so the converter's decoding threads run it beside the network)."""
+    x = np.ascontiguousarray(frame.transpose(2, 0, 1), dtype=np.float32)
+    x /= np.float32(255.0)
+    x -= _MEAN
+    x /= _STD
+    return x
 
 
 # ---------------------------------------------------------------- the network
@@ -99,7 +106,12 @@ class _OnnxRunner:
                               opset_version=17, dynamo=False)  # fmt: skip
         options = ort.SessionOptions()
         options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
+        # The converter decodes frames on the same cores while a batch is inferred: idle ORT threads that
+        # spin-wait for work would take those cycles from the decoders.
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.session = ort.InferenceSession(buf.getvalue(), options, providers=["CPUExecutionProvider"])
+        # one batch at load: the first run also allocates ORT's memory arena, a once-per-labeler cost
+        self(torch.zeros(OriginalLabeler.batch_size, 3, INPUT_SIZE, INPUT_SIZE))
 
     def __call__(self, x: torch.Tensor) -> np.ndarray:
         return self.session.run(None, {"image": x.numpy()})[0]
@@ -107,7 +119,7 @@ class _OnnxRunner:
 
 class OriginalLabeler:
     """The original labeler behind the converter's labeler interface: ``prepare`` runs per frame in the decoding
-    threads (full frame -> 224x224 uint8), ``predict_prepared`` per batch."""
+    threads (full frame -> normalized 224x224), ``predict_prepared`` per batch."""
 
     reads_full_frame = True
     format = FORMAT
@@ -133,11 +145,14 @@ class OriginalLabeler:
         return self.net(x).numpy()
 
     def prepare(self, full_rgb: np.ndarray) -> np.ndarray:
-        return pil_resize(full_rgb)
+        """Full frame -> the network's (3, 224, 224) float32 input (resized and normalized in the decoding
+        threads, so the inference thread only runs the network)."""
+        return normalize_frame(pil_resize(full_rgb))
 
     def predict_prepared(self, inputs: np.ndarray) -> np.ndarray:
-        """(B, 224, 224, 3) uint8 from ``prepare`` -> (B,) float64 openings."""
-        out = [np.asarray(self._run(normalize(inputs[s : s + self.batch_size]))).reshape(-1)
+        """(B, 3, 224, 224) float32 from ``prepare`` -> (B,) float64 openings."""
+        inputs = np.ascontiguousarray(inputs, dtype=np.float32)
+        out = [np.asarray(self._run(torch.from_numpy(inputs[s : s + self.batch_size]))).reshape(-1)
                for s in range(0, len(inputs), self.batch_size)]  # fmt: skip
         return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
 
