@@ -186,6 +186,14 @@ def test_unknown_commands_are_refused(stretch):
         stretch.command({"head_pan": 1.0}, 1.0)
 
 
+@pytest.mark.parametrize("joint, value", [("wrist_pitch", 0.5), ("wrist_yaw", -1.0), ("wrist_roll", 2.0)])
+def test_a_home_outside_the_wrist_limits_is_refused_before_the_robot_moves(joint, value):
+    from robot_server.backends.stretch import make_robot
+
+    with pytest.raises(ValueError, match=rf"stretch\.home\.{joint} = {value:g} rad is outside the wrist limits"):
+        make_robot({"stretch": {"home": {"lift": 0.8, "arm": 0.05, joint: value}}})
+
+
 def test_missing_stretch_body_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "stretch_body", None)
     monkeypatch.setitem(sys.modules, "stretch_body.robot", None)

@@ -41,6 +41,7 @@ from hardware.stretch import (
     ArrivalTolerance,
     MoveResult,
     StretchJointState,
+    WristLimits,
     command_values,
     within,
 )
@@ -72,6 +73,7 @@ def make_robot(cfg: dict) -> RobotSetup:
     """``robot=stretch``: the real robot with the ``stretch:`` section of the config."""
     section = dict(cfg.get("stretch") or {})
     home = StretchJointState(base_x=0.0, **dict(section.get("home") or {}))
+    _check_wrist_within_limits(home, "stretch.home")
     offsets = tuple((float(a), float(b)) for a, b in section.get("start_offsets") or ((0.0, 0.0),))
     tol = dict(section.get("tolerance") or {})
     unknown = set(tol.get("per_joint") or {}) - set(StretchJointState().as_dict())
@@ -84,6 +86,18 @@ def make_robot(cfg: dict) -> RobotSetup:
                                gripper_closed_pct=float(section.get("gripper_closed_pct", -35.0)),
                                release_on_close=bool(section.get("release_on_close", False)))  # fmt: skip
     return RobotSetup(StretchBodyRobot(config), default_camera="record3d")
+
+
+def _check_wrist_within_limits(state: StretchJointState, where: str) -> None:
+    """The operator's home and starts keep the wrist inside the limits every policy step is held to (the IK
+    would otherwise drag it back inside on the first step, a sudden swing with the phone on it)."""
+    limits = WristLimits()
+    for name in WRIST_COMMANDS:
+        low, high = limits.of(name)
+        value = getattr(state, name)
+        if not low <= value <= high:
+            raise ValueError(f"{where}.{name} = {value:g} rad is outside the wrist limits [{low:g}, {high:g}] "
+                             "that policy steps are held to (hardware.stretch.WristLimits)")  # fmt: skip
 
 
 class StretchBodyRobot:
