@@ -205,10 +205,13 @@ def _onnx_model(path: Path, model: torch.nn.Module, pre: PreprocessConfig) -> On
     return OnnxModel(target)
 
 
+def _report_of(stem: Path, tag: str) -> Path:
+    return stem.with_name(f"{stem.name}.{tag}.json")
+
+
 def report_path(checkpoint_path: str | os.PathLike, tag: str) -> Path:
     """``<checkpoint>.<hash>.<tag>.json``: the error report ``policy-quantize --precision TAG`` writes."""
-    stem = onnx_cache_path(checkpoint_path).with_suffix("")
-    return stem.with_name(f"{stem.name}.{tag}.json")
+    return _report_of(onnx_cache_path(checkpoint_path).with_suffix(""), tag)
 
 
 def int8_paths(checkpoint_path: str | os.PathLike) -> tuple[Path, Path]:
@@ -217,20 +220,23 @@ def int8_paths(checkpoint_path: str | os.PathLike) -> tuple[Path, Path]:
     return report.with_suffix(".onnx"), report
 
 
-def precision_report(checkpoint_path: str | os.PathLike, tag: str) -> dict | None:
-    """The measured error of this checkpoint content at a reduced precision (``int8``: its graph must exist too),
-    or None when ``policy-quantize`` never measured it."""
-    report = report_path(checkpoint_path, tag)
-    if not report.is_file() or (tag == "int8" and not int8_paths(checkpoint_path)[0].is_file()):
-        return None
+def precision_reports(checkpoint_path: str | os.PathLike) -> dict[str, dict]:
+    """The measured errors of this checkpoint content, by reduced-precision tag, for those ``policy-quantize``
+    measured (``int8``: only while its graph exists too); the checkpoint is hashed once for all of them."""
     import json
 
-    return json.loads(report.read_text())
+    stem = onnx_cache_path(checkpoint_path).with_suffix("")
+    reports = {}
+    for tag in REDUCED_PRECISION.values():
+        report = _report_of(stem, tag)
+        if report.is_file() and (tag != "int8" or report.with_suffix(".onnx").is_file()):
+            reports[tag] = json.loads(report.read_text())
+    return reports
 
 
-def int8_report(checkpoint_path: str | os.PathLike) -> dict | None:
-    """The measured error of this checkpoint content's int8 graph, or None when it was never quantized."""
-    return precision_report(checkpoint_path, "int8")
+def precision_report(checkpoint_path: str | os.PathLike, tag: str) -> dict | None:
+    """The measured error of this checkpoint content at one reduced precision, or None when never measured."""
+    return precision_reports(checkpoint_path).get(tag)
 
 
 def _onnx_installed() -> bool:
@@ -255,9 +261,9 @@ def _fastest_backend(path: str | os.PathLike, exportable: bool, cpu: bool) -> st
     else fp32 ONNX (about 2x eager torch); else torch."""
     if not (exportable and cpu):
         return "torch"
-    timed = []
+    timed, reports = [], precision_reports(path)
     for backend, tag in REDUCED_PRECISION.items():
-        report = precision_report(path, tag)
+        report = reports.get(tag)
         if report is None or not within_bound(report) or not _usable_here(backend):
             continue
         ms = report.get(f"{tag}_ms", float("inf"))
@@ -297,9 +303,10 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: s
     if backend == "onnx":
         model, device = _onnx_model(Path(path), exported, pre), "cpu"
     elif backend == "onnx-int8":
-        if int8_report(path) is None:
+        graph, report = int8_paths(path)
+        if not (graph.is_file() and report.is_file()):
             raise ValueError(f"{path}: no int8 graph for this checkpoint: run `policy-quantize {path}` first")
-        model, device = OnnxModel(int8_paths(path)[0]), "cpu"
+        model, device = OnnxModel(graph), "cpu"
     elif backend == "torch-bf16":
         model, device = Bf16Model(exported, pre.image_size, pre.use_depth), "cpu"
     return Policy(

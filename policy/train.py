@@ -162,8 +162,7 @@ class TrainContext:
         use_amp = bool(tcfg["amp"]) and device.type == "cuda"
         scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
         cpu_bf16 = bool(tcfg.get("cpu_bf16", False)) and device.type == "cpu"
-        autocast = dict(device_type=device.type, enabled=True, dtype=torch.bfloat16) if cpu_bf16 else dict(
-            device_type=device.type, enabled=use_amp)  # fmt: skip
+        autocast_dtype = torch.bfloat16 if cpu_bf16 else None  # None: the device's default (float16 on CUDA)
         start_epoch, best, history = 0, float("inf"), []
         if tcfg.get("resume"):
             state = checkpoint.read(tcfg["resume"], map_location=device)
@@ -188,7 +187,7 @@ class TrainContext:
             )  # fmt: skip  (None: off without a TTY)
             for batch in bar:
                 image, depth = self.inputs(batch, augment)
-                with torch.autocast(**autocast):
+                with torch.autocast(device.type, dtype=autocast_dtype, enabled=use_amp or cpu_bf16):
                     loss = kind.loss(model, image, depth, batch["action"])
                 optimizer.zero_grad(set_to_none=True)
                 scaler.scale(loss).backward()

@@ -272,9 +272,8 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
                 video.write(frame.rgb)
                 if labeler is not None:
                     batch.append(frame.label_input)
-                    if (
-                        len(batch) == labeler.batch_size
-                    ):  # inferred beside decoding (ONNX Runtime and torch free the GIL)
+                    # inferred beside decoding (ONNX Runtime and torch free the GIL)
+                    if len(batch) == labeler.batch_size:
                         predictions.append(inference.submit(labeler.predict_prepared, np.stack(batch)))
                         batch.clear()
 

@@ -89,8 +89,9 @@ def make_robot(cfg: dict) -> RobotSetup:
 
 
 def _check_wrist_within_limits(state: StretchJointState, where: str) -> None:
-    """The operator's home and starts keep the wrist inside the limits every policy step is held to (the IK
-    would otherwise drag it back inside on the first step, a sudden swing with the phone on it)."""
+    """The operator's home keeps the wrist inside the limits every policy step is held to (the starts move only
+    the base and the lift; outside, the IK would drag the wrist back in on the first step, a sudden swing with
+    the phone on it)."""
     limits = WristLimits()
     for name in WRIST_COMMANDS:
         low, high = limits.of(name)
