@@ -24,6 +24,7 @@ import torch
 from stick_data.contract import DEPTH_FEATURES
 
 from . import checkpoint
+from .bf16 import Bf16Graphs, bf16_supported
 from .data import ActionStats
 from .kinds import PolicyKind, kind_for
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
@@ -108,50 +109,17 @@ class OnnxModel:
 
 
 class Bf16Model:
-    """A kind's exported network run in bfloat16 by torch: traced under CPU autocast with channels-last weights
-    and frozen (TorchScript folds BatchNorm and lets oneDNN pick its bf16 kernels, AMX where the CPU has it).
-    Called like the module it replaces; returns float32 normalized actions. Convolutions and matrix products
-    round to bf16 (8 significant bits), so its actions differ from fp32: ``policy-quantize --precision bf16``
-    measures by how much on a checkpoint's validation split.
-
-    One graph per input shape (batch 1, the robot's, is traced up front): TorchScript's executor specialises
-    a graph on the shapes it first sees, and a graph that has also seen other batch sizes ran ~2x slower."""
+    """A kind's exported network run in bfloat16 by torch (``bf16.Bf16Graphs``). Called like the module it
+    replaces; returns float32 normalized actions. Its actions differ from fp32: ``policy-quantize --precision
+    bf16`` measures by how much on a checkpoint's validation split. The robot's input shape (batch 1) is traced
+    up front."""
 
     def __init__(self, module: torch.nn.Module, image_size: int, use_depth: bool) -> None:
-        import copy
-
-        self.module = copy.deepcopy(module).cpu().eval().requires_grad_(False).to(memory_format=torch.channels_last)
-        self.graphs: dict[tuple, torch.jit.ScriptModule] = {}
+        self.graphs = Bf16Graphs(module)
         self(torch.zeros(1, 3, image_size, image_size), torch.zeros(1, DEPTH_FEATURES) if use_depth else None)
 
-    @staticmethod
-    def _inputs(image: torch.Tensor, depth16: torch.Tensor | None) -> tuple[torch.Tensor, ...]:
-        image = image.detach().cpu().float().contiguous(memory_format=torch.channels_last)
-        return (image,) if depth16 is None else (image, depth16.detach().cpu().float())
-
-    def _graph(self, inputs: tuple[torch.Tensor, ...]) -> torch.jit.ScriptModule:
-        key = tuple(tuple(t.shape) for t in inputs)
-        if key not in self.graphs:
-            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16), warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # the tracer's notes on shape checks it records as constants
-                graph = torch.jit.freeze(torch.jit.trace(self.module, inputs))
-                for _ in range(2):  # the profiling executor optimises after its first calls
-                    graph(*inputs)
-            self.graphs[key] = graph
-        return self.graphs[key]
-
     def __call__(self, image: torch.Tensor, depth16: torch.Tensor | None = None) -> torch.Tensor:
-        inputs = self._inputs(image, depth16)
-        with torch.no_grad():
-            return self._graph(inputs)(*inputs).float()
-
-
-def bf16_supported() -> bool:
-    """Whether oneDNN has native bf16 kernels on this CPU (AVX512-BF16 or AMX); elsewhere bf16 is emulated, slower."""
-    try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):
-        return False
+        return self.graphs(image) if depth16 is None else self.graphs(image, depth16)
 
 
 def export_onnx(model: torch.nn.Module, image_size: int, use_depth: bool, out: str | os.PathLike) -> Path:
