@@ -17,6 +17,9 @@ MODEL_FRAME_SIZE = 256  # HoNY videos are 256x256
 
 _JPEG_REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
                  8: cv2.IMREAD_REDUCED_COLOR_8}  # fmt: skip
+# OpenCV >= 4.10 has libjpeg write RGB itself: the same pixels without a BGR->RGB pass over the frame.
+_DECODE_RGB = getattr(cv2, "IMREAD_COLOR_RGB", None)
+_JPEG_FLAGS = {r: (f & ~cv2.IMREAD_COLOR) | _DECODE_RGB if _DECODE_RGB else f for r, f in _JPEG_REDUCED.items()}
 
 
 class ImageDecodeError(ValueError):
@@ -41,13 +44,13 @@ def decode_jpeg(data: bytes, width: int, height: int, reduction: int = 1) -> np.
         raise ImageDecodeError("not a JPEG (no SOI marker)")
     if data.rstrip(b"\x00")[-2:] != b"\xff\xd9":
         raise ImageDecodeError("truncated JPEG (no EOI marker)")
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), _JPEG_REDUCED[reduction])
-    if bgr is None:
+    decoded = cv2.imdecode(np.frombuffer(data, np.uint8), _JPEG_FLAGS[reduction])
+    if decoded is None:
         raise ImageDecodeError("corrupt JPEG")
     expect = (-(-height // reduction), -(-width // reduction))
-    if bgr.shape[:2] != expect:
-        raise ImageDecodeError(f"JPEG is {bgr.shape[1]}x{bgr.shape[0]}, expected {expect[1]}x{expect[0]}")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    if decoded.shape[:2] != expect:
+        raise ImageDecodeError(f"JPEG is {decoded.shape[1]}x{decoded.shape[0]}, expected {expect[1]}x{expect[0]}")
+    return decoded if _DECODE_RGB else cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB)
 
 
 def to_landscape_rgb(rgb: np.ndarray, portrait: bool) -> np.ndarray:
