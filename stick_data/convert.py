@@ -33,6 +33,7 @@ from tqdm import tqdm
 from . import __version__, image, pose
 from . import trajectory as layout
 from .atomic import replace_folder
+from .precision import BF16_OPENING_BOUND, LABELER_PRECISIONS
 from .progress import progress_bar
 from .quarantine import is_quarantined, quarantine_folder
 from .r3d import FrameError, R3DError, R3DReader
@@ -51,6 +52,7 @@ class ConvertOptions:
     gripper_model: Path | None = None
     gripper_from_metadata: bool = False
     gripper_filter: int | None = None  # temporal median window for model predictions (1 = off; None: the labeler's)
+    gripper_precision: str = "fp32"  # the original labeler's arithmetic (precision.LABELER_PRECISIONS)
     overwrite: bool = False
     max_bad_frames: float = 0.05  # fraction of repaired RGB (or blank depth) frames tolerated
     video: VideoSettings = field(default_factory=VideoSettings)
@@ -172,17 +174,17 @@ class _PlaneStack:
 _labelers: dict[str, object] = {}
 
 
-def _labeler(path: Path):
+def _labeler(path: Path, precision: str = "fp32"):
     """Our labeler or the original Dobb-E ``gripper_model.pth`` (``gripper.load_labeler`` tells them apart)."""
     from .gripper import load_labeler  # torch is imported only when a model is used
 
-    key = str(path)
+    key = f"{path}|{precision}"
     if key not in _labelers:
         if multiprocessing.parent_process() is not None:  # a pool worker: one core each
             import torch
 
             torch.set_num_threads(1)
-        _labelers[key] = load_labeler(path)
+        _labelers[key] = load_labeler(path, precision=precision)
     return _labelers[key]
 
 
@@ -254,7 +256,7 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
         n = md.num_frames
         if options.gripper_from_metadata and md.gripper is None:
             raise ConversionError("no 'gripper' metadata key (use --gripper-model to label frames)")
-        labeler = _labeler(options.gripper_model) if not options.gripper_from_metadata else None
+        labeler = None if options.gripper_from_metadata else _labeler(options.gripper_model, options.gripper_precision)
         exact_depth = md.depth_shape == layout.DEPTH_SHAPE and not md.portrait
         if md.depth_shape != layout.DEPTH_SHAPE:
             warnings.append(f"depth resampled from {md.depth_shape[1]}x{md.depth_shape[0]} to 256x192 (nearest)")
@@ -335,6 +337,7 @@ def _build(src: Path, out: Path, options: ConvertOptions) -> tuple[int, list[str
             "fps": md.fps,
             "gripper_source": options.gripper_source(),
             "gripper_model_format": labeler.format if labeler is not None else None,  # ours or the original's file
+            "gripper_precision": labeler.precision if labeler is not None else None,
             "bad_rgb_frames": bad_rgb,
             "bad_depth_frames": bad_depth,
             "warnings": warnings,
@@ -500,6 +503,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gripper-filter", type=int, default=None, metavar="N",
                    help="temporal median window over model predictions, odd (1 = off; default: 5 for our "
                         "labeler, 1 for the original Dobb-E gripper_model.pth, which labels every frame alone)")  # fmt: skip
+    p.add_argument("--gripper-precision", choices=LABELER_PRECISIONS, default="fp32",
+                   help="arithmetic of the original Dobb-E gripper_model.pth: fp32 (default) gives the original's "
+                        "openings; bf16 runs 2-3x faster on CPUs with AMX or AVX512-BF16, its openings within "
+                        f"{BF16_OPENING_BOUND} of fp32's")  # fmt: skip
     p.add_argument("--workers", type=int, default=0, metavar="N", help="parallel processes (default: one per core)")
     p.add_argument("--shard", type=_shard, metavar="I/N",
                    help="convert only shard I of N (0-based) of the sorted inputs, e.g. $SLURM_ARRAY_TASK_ID/16")  # fmt: skip
@@ -523,14 +530,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.gripper_model is not None:
         try:
-            _labeler(args.gripper_model)  # fail fast, once, before the batch
+            _labeler(args.gripper_model, args.gripper_precision)  # fail fast, once, before the batch
         except ValueError as e:
             print(f"stick-data convert: {e}", file=sys.stderr)
             return 2
     options = ConvertOptions(
         out=args.out, task=args.task, home=args.home, env=args.env, val=args.val,
         gripper_model=args.gripper_model, gripper_from_metadata=args.gripper_from_metadata,
-        gripper_filter=args.gripper_filter, overwrite=args.overwrite,
+        gripper_filter=args.gripper_filter, gripper_precision=args.gripper_precision, overwrite=args.overwrite,
         max_bad_frames=args.max_bad_frames, video=VideoSettings(crf=args.crf, preset=args.preset, gop=VideoSettings.gop),
     )  # fmt: skip
     paths = select_shard(collect_inputs(args.inputs), args.shard)

@@ -14,9 +14,11 @@ from conftest import make, options
 from original_dobbe import gripper_opening, write_gripper_model
 from PIL import Image
 
+from policy.bf16 import bf16_supported
 from stick_data import cli, convert
 from stick_data.gripper import GripperLabeler, load_labeler
 from stick_data.gripper.original import OriginalLabeler, pil_resize
+from stick_data.precision import BF16_OPENING_BOUND
 from stick_data.r3d import R3DReader
 
 TOLERANCE = 1e-5
@@ -88,3 +90,67 @@ def test_convert_with_the_original_model_gives_its_openings(original_model, tmp_
     assert frames[0].shape == (240, 320, 3)
     expected = [gripper_opening(sd, f) for f in frames]  # one opening per frame, no filtering
     np.testing.assert_allclose([labels[str(i)]["gripper"] for i in range(10)], expected, rtol=0, atol=TOLERANCE)
+
+
+# ---------------------------------------------------------------- bf16: faster, within a stated bound of fp32
+
+needs_bf16 = pytest.mark.skipif(not bf16_supported(), reason="no native bf16 on this CPU (AMX or AVX512-BF16)")
+
+
+@needs_bf16
+def test_bf16_openings_stay_within_the_bound_of_the_original(original_model):
+    path, sd = original_model
+    labeler = OriginalLabeler.load(torch.load(path, weights_only=True), path, precision="bf16")
+    assert (labeler.precision, labeler.backend) == ("bf16", "torch-bf16")
+    frames = np.stack([textured(360, 640, seed=s) for s in range(4)])
+    expected = np.array([gripper_opening(sd, f) for f in frames])
+    got = labeler.predict(frames)
+    assert np.abs(got - expected).max() <= BF16_OPENING_BOUND
+    assert np.abs(got - expected).max() > TOLERANCE  # reduced precision indeed: not the fp32 path under another name
+
+
+@needs_bf16
+def test_bf16_pads_a_short_batch_without_changing_the_openings(original_model):
+    path, _ = original_model
+    labeler = OriginalLabeler.load(torch.load(path, weights_only=True), path, precision="bf16")
+    inputs = np.stack([labeler.prepare(textured(240, 320, seed=s)) for s in range(labeler.batch_size + 3)])
+    whole = labeler.predict_prepared(inputs)  # one full batch, then a batch of 3 padded to full
+    np.testing.assert_array_equal(labeler.predict_prepared(inputs[-3:]), whole[-3:])
+    assert len(whole) == labeler.batch_size + 3
+
+
+def test_bf16_is_refused_where_the_cpu_would_emulate_it(original_model, monkeypatch):
+    import policy.bf16
+
+    path, _ = original_model
+    monkeypatch.setattr(policy.bf16, "bf16_supported", lambda: False)
+    with pytest.raises(ValueError, match=r"gripper_model\.pth: .*bf16 needs a CPU with native bf16.*use fp32"):
+        load_labeler(path, precision="bf16")
+
+
+@needs_bf16
+def test_convert_records_the_labelers_precision(original_model, tmp_path):
+    path, sd = original_model
+    rec = make(tmp_path / "demo.r3d", rgb_size=(320, 240), n_frames=6)
+    out = tmp_path / "ds"
+    assert cli.main(["convert", str(rec.path), "--out", str(out), "--task", "T", "--home", "H", "--env", "E",
+                     "--gripper-model", str(path), "--gripper-precision", "bf16", "--workers", "1"]) == 0  # fmt: skip
+    folder = convert.output_folder(rec.path, options(out, task="T", home="H", env="E"))
+    info = json.loads((folder / "completed.txt").read_text())
+    assert (info["gripper_model_format"], info["gripper_precision"]) == ("dobbe_original", "bf16")
+    labels = json.loads((folder / "labels.json").read_text())
+    with R3DReader(rec.path) as reader:
+        expected = [gripper_opening(sd, reader.read_rgb(i)) for i in range(len(reader))]
+    np.testing.assert_allclose([labels[str(i)]["gripper"] for i in range(6)], expected, rtol=0, atol=BF16_OPENING_BOUND)
+
+
+def test_bf16_applies_to_the_original_file_only(tmp_path, capsys):
+    from stick_data.gripper.model import GripperNet, TrainingInfo, save_checkpoint
+
+    ours = save_checkpoint(tmp_path / "ours.pt", GripperNet(), TrainingInfo(0.0, 0.0, 0, 0, 0, 0))
+    rec = make(tmp_path / "demo.r3d", rgb_size=(320, 240), n_frames=4)
+    code = cli.main(["convert", str(rec.path), "--out", str(tmp_path / "ds"), "--task", "T", "--home", "H",
+                     "--env", "E", "--gripper-model", str(ours), "--gripper-precision", "bf16"])  # fmt: skip
+    assert code == 2
+    assert "ours.pt: precision bf16 applies to the original Dobb-E gripper_model.pth only" in capsys.readouterr().err
+    assert not (tmp_path / "ds").exists()  # refused before the batch: nothing written

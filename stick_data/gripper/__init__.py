@@ -26,16 +26,24 @@ from .model import FORMAT, GripperNet, TrainingInfo, check_frames, from_payload,
 __all__ = ["GripperLabeler", "load_labeler", "median_filter"]
 
 
-def load_labeler(path: str | os.PathLike, device: str | torch.device = "cpu", threads: int | None = None):
+def load_labeler(path: str | os.PathLike, device: str | torch.device = "cpu", threads: int | None = None,
+                 precision: str = "fp32"):  # fmt: skip
     """Our labeler checkpoint or the original Dobb-E ``gripper_model.pth``, by its keys; ``ValueError`` naming the
-    file otherwise. ``threads``: inference threads of the original's network (default: torch's)."""
+    file otherwise. ``threads``: inference threads of the original's network (default: torch's); ``precision``:
+    its arithmetic (``precision.LABELER_PRECISIONS``; ours runs in fp32 only, at a fraction of a millisecond a frame)."""
     from pathlib import Path
 
     from .original import OriginalLabeler, is_original_state_dict
 
     payload = read_file(path, device)
     if is_original_state_dict(payload):
-        return OriginalLabeler.load(payload, path, threads=threads)
+        try:
+            return OriginalLabeler.load(payload, path, threads=threads, precision=precision)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
+    if precision != "fp32":
+        raise ValueError(f"{path}: precision {precision} applies to the original Dobb-E gripper_model.pth only; "
+                         "this is our labeler, which runs in fp32")  # fmt: skip
     model, info = from_payload(payload, Path(path), device)
     return GripperLabeler(model, info, device)
 
@@ -46,6 +54,7 @@ class GripperLabeler:
     batch_size = 64  # large enough to amortize per-call overhead, small enough to stay in cache
     reads_full_frame = False  # reads the 256x256 dataset frame
     format = FORMAT
+    precision = "fp32"
     default_filter = 5  # temporal median window the converter applies unless told otherwise
 
     def __init__(self, model: GripperNet, info: TrainingInfo, device: str | torch.device = "cpu"):

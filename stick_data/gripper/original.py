@@ -8,8 +8,13 @@ orientation (portrait frames turned clockwise, as the converter turns them) as R
 
 ``pil_resize`` is Pillow's own bilinear resize (the original's bytes by construction, and 15x faster here than
 re-stating its fixed-point arithmetic in torch). The resize and the normalization run per frame in the
-converter's decoding threads; inference runs batched on ONNX Runtime (2x eager torch on 2 threads, its idle
-threads not spin-waiting so the decoders keep their cores) when it is installed, torch otherwise.
+converter's decoding threads; inference runs batched.
+
+Two precisions. ``fp32`` gives the original's openings (within 1e-5 of its network in torch): ONNX Runtime when
+it is installed (2x eager torch on 2 threads, its idle threads not spin-waiting so the decoders keep their
+cores), torch otherwise. ``bf16`` runs the network in bfloat16 (``policy.bf16``; 2-3x faster than fp32 on a CPU
+with AMX or AVX512-BF16, refused elsewhere, where it is emulated and slower): its openings differ from fp32's by
+up to ``BF16_OPENING_BOUND`` (``stick_data.precision``).
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ import numpy as np
 import torch
 from PIL import Image
 from torch import nn
+
+from ..precision import LABELER_PRECISIONS
 
 INPUT_SIZE = 224
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -95,7 +102,7 @@ def load_original(state_dict: Mapping[str, torch.Tensor], source: str) -> Origin
 class _OnnxRunner:
     """The network exported once (in memory) and run by ONNX Runtime on ``threads`` threads."""
 
-    def __init__(self, net: nn.Module, threads: int) -> None:
+    def __init__(self, net: nn.Module, threads: int, batch_size: int) -> None:
         import onnxruntime as ort
 
         buf = io.BytesIO()
@@ -111,10 +118,31 @@ class _OnnxRunner:
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.session = ort.InferenceSession(buf.getvalue(), options, providers=["CPUExecutionProvider"])
         # one batch at load: the first run also allocates ORT's memory arena, a once-per-labeler cost
-        self(torch.zeros(OriginalLabeler.batch_size, 3, INPUT_SIZE, INPUT_SIZE))
+        self(torch.zeros(batch_size, 3, INPUT_SIZE, INPUT_SIZE))
 
     def __call__(self, x: torch.Tensor) -> np.ndarray:
         return self.session.run(None, {"image": x.numpy()})[0]
+
+
+def _bf16_runner(net: nn.Module, threads: int, size: int):
+    """The network in bfloat16 on batches of exactly ``size``, traced at load: a shorter batch (a recording's
+    last) is padded, which costs less than tracing a graph for each length met."""
+    from policy.bf16 import Bf16Graphs, bf16_supported
+
+    if not bf16_supported():
+        raise ValueError("gripper labeler precision bf16 needs a CPU with native bf16 (AMX or AVX512-BF16), which this "
+                         "one lacks (bf16 would be emulated, slower than fp32): use fp32")  # fmt: skip
+    graphs = Bf16Graphs(net)
+    graphs(torch.zeros(size, 3, INPUT_SIZE, INPUT_SIZE))
+
+    def run(x: torch.Tensor) -> np.ndarray:
+        torch.set_num_threads(threads)
+        n = len(x)
+        if n < size:
+            x = torch.cat([x, x.new_zeros((size - n, *x.shape[1:]))])
+        return graphs(x).numpy()[:n]
+
+    return run
 
 
 class OriginalLabeler:
@@ -123,18 +151,30 @@ class OriginalLabeler:
 
     reads_full_frame = True
     format = FORMAT
-    batch_size = 32
+    # Frames per inference batch. bf16 on AMX is fast enough that memory traffic rules: batches of 8 keep
+    # the activations in cache and converted ~15 % faster than 32 beside the decoders; fp32 showed no difference.
+    BATCH_SIZES = {"fp32": 32, "bf16": 8}
     default_filter = 1  # the original labels every frame on its own
 
-    def __init__(self, net: OriginalGripperNet, backend: str = "auto", threads: int | None = None) -> None:
+    def __init__(self, net: OriginalGripperNet, backend: str = "auto", threads: int | None = None,
+                 precision: str = "fp32") -> None:  # fmt: skip
         self.net = net
+        self.precision = precision
         threads = threads or torch.get_num_threads()
+        if precision not in LABELER_PRECISIONS:
+            raise ValueError(
+                f"gripper labeler precision {precision!r}: expected one of {', '.join(LABELER_PRECISIONS)}"
+            )
+        self.batch_size = self.BATCH_SIZES[precision]
+        if precision == "bf16":
+            self.backend, self._run = "torch-bf16", _bf16_runner(net, threads, self.batch_size)
+            return
         if backend == "auto":
             import importlib.util
 
             backend = "onnx" if importlib.util.find_spec("onnxruntime") is not None else "torch"
         self.backend = backend
-        self._run = _OnnxRunner(net, threads) if backend == "onnx" else self._torch
+        self._run = _OnnxRunner(net, threads, self.batch_size) if backend == "onnx" else self._torch
 
     @classmethod
     def load(cls, state_dict: Mapping[str, torch.Tensor], source: str | os.PathLike, **kw) -> OriginalLabeler:
