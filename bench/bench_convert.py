@@ -111,52 +111,121 @@ def profile_stages(src: Path, labeler_path: Path) -> dict[str, float]:
     return {k: v / n * 1000 for k, v in t.items()}
 
 
-def original_labeler(path: Path) -> Path:
-    """A file in the original Dobb-E ``gripper_model.pth`` layout (random weights: the same cost as trained ones)."""
+TRAINING_STEPS = 150  # batches of 32 frames: ~2 minutes on 2 cores, validation RMSE ~0.05
+
+
+def _labeler_inputs(paths: list[Path], step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every ``step``-th frame of each recording as the original labeler reads it, and its true opening."""
+    from stick_data.gripper.original import normalize_frame, pil_resize
+
+    inputs, openings = [], []
+    for p in paths:
+        with R3DReader(p) as r:
+            for i in range(0, len(r), step):
+                inputs.append(normalize_frame(pil_resize(r.read_rgb(i))))
+                openings.append(r.metadata.gripper[i])
+    return np.stack(inputs), np.asarray(openings, np.float64)
+
+
+def trained_original_labeler(train: list[Path], path: Path) -> Path:
+    """A ``gripper_model.pth`` in the original's layout trained on ``train`` (their metadata openings; MSE, AdamW,
+    one-cycle, bf16 autocast), made once and cached: reduced precision is judged on a trained network, whose
+    openings spread over 0..1, not on random weights, whose openings all sit near 0.5."""
     import torch
+    import torch.nn.functional as F
 
     from stick_data.gripper.original import OriginalGripperNet
 
+    if path.exists():
+        return path
+    print(f"training a labeler in the original's layout once ({TRAINING_STEPS} batches, ~2 min)", file=sys.stderr)
+    inputs, openings = _labeler_inputs(train, step=3)
+    x, y = torch.from_numpy(inputs), torch.from_numpy(openings).float()
     torch.manual_seed(0)
-    torch.save(OriginalGripperNet().state_dict(), path)
+    net = OriginalGripperNet().to(memory_format=torch.channels_last).train()
+    opt = torch.optim.AdamW(net.parameters(), lr=1e-3, weight_decay=1e-4)
+    schedule = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=1e-3, total_steps=TRAINING_STEPS)
+    draw = torch.Generator().manual_seed(0)
+    for _ in range(TRAINING_STEPS):
+        idx = torch.randint(0, len(x), (32,), generator=draw)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            pred = net(x[idx].contiguous(memory_format=torch.channels_last))
+        loss = F.mse_loss(pred.float(), y[idx])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        schedule.step()
+    tmp = path.with_suffix(".tmp")
+    torch.save(net.eval().state_dict(), tmp)
+    tmp.replace(path)
     return path
 
 
-def labeler_comparison(paths: list[Path], workdir: Path, ours: Path) -> dict:
+def _convert_fps(paths: list[Path], workdir: Path, model: Path | None, precision: str = "fp32") -> tuple[float, Path]:
+    target = workdir / "labelers"
+    shutil.rmtree(target, ignore_errors=True)
+    opts = convert.ConvertOptions(out=target, task="T", home="H", env="E", gripper_model=model,
+                                  gripper_from_metadata=model is None, gripper_precision=precision)  # fmt: skip
+    t0 = time.perf_counter()
+    res = convert.convert_batch(paths, opts, workers=1, progress=False)
+    fps = len(paths) * N_FRAMES / (time.perf_counter() - t0)
+    assert all(r.status == "converted" for r in res), [r.message for r in res if r.status != "converted"]
+    return fps, target
+
+
+def _dataset_openings(root: Path, paths: list[Path]) -> np.ndarray:
+    opts = convert.ConvertOptions(out=root, task="T", home="H", env="E")
+    labels = [json.loads((convert.output_folder(p, opts) / layout.LABELS).read_text()) for p in paths]
+    return np.concatenate([[lab[str(i)]["gripper"] for i in range(len(lab))] for lab in labels])
+
+
+ROUNDS = 3  # the original labeler's precisions are timed in turns, this many times each (this VM's speed drifts)
+
+
+def labeler_comparison(paths: list[Path], train: list[Path], workdir: Path, ours: Path) -> dict:
     """Four recordings, one process (two decoding threads, inference beside them), each labeler loaded once
-    before the clock starts (its load time reported apart): no labeler, ours, the original's ``gripper_model.pth``.
-    Fidelity: the converter's openings (ONNX Runtime) against the original's network in torch on the same
-    full-resolution frames of the first recording."""
+    before the clock starts (its load time reported apart): no labeler, ours, the original's ``gripper_model.pth``
+    (trained on ``train``, other recordings than these) in fp32 and, where the CPU has native bf16, in bf16;
+    the two precisions timed in turns, ``ROUNDS`` times, the median reported. Fidelity on these recordings:
+    fp32 openings in the converted datasets against the original's network in torch; bf16 openings against fp32's;
+    both against the true openings (the recordings' metadata)."""
     import torch
 
-    from stick_data.gripper import load_labeler
+    from policy.bf16 import bf16_supported
     from stick_data.gripper.original import OriginalLabeler
 
-    original = original_labeler(workdir / "gripper_model.pth")
-    frames = len(paths) * N_FRAMES
-    out: dict = {"fps": {}, "load_seconds": {}}
-    for name, model in (("no labeler (gripper from metadata)", None), ("our labeler", ours),
-                        ("the original's gripper_model.pth", original)):  # fmt: skip
+    original = trained_original_labeler(train, workdir / "gripper_model_trained.pth")
+    out: dict = {"fps": {}, "load_seconds": {}, "fps_runs": {}}
+    for name, model in (("no labeler (gripper from metadata)", None), ("our labeler", ours)):
         if model is not None:
             t0 = time.perf_counter()
             convert._labeler(model)  # what `stick-data convert` does once before the batch
             out["load_seconds"][name] = time.perf_counter() - t0
-        target = workdir / "labelers"
-        shutil.rmtree(target, ignore_errors=True)
-        opts = convert.ConvertOptions(out=target, task="T", home="H", env="E", gripper_model=model,
-                                      gripper_from_metadata=model is None)  # fmt: skip
+        out["fps"][name] = _convert_fps(paths, workdir, model)[0]
+    precisions = ["fp32", "bf16"] if bf16_supported() else ["fp32"]
+    names = {p: f"the original's gripper_model.pth, {p}" for p in precisions}
+    for p in precisions:
         t0 = time.perf_counter()
-        res = convert.convert_batch(paths, opts, workers=1, progress=False)
-        out["fps"][name] = frames / (time.perf_counter() - t0)
-        assert all(r.status == "converted" for r in res), [r.message for r in res if r.status != "converted"]
-    labels = json.loads((Path(res[0].output) / layout.LABELS).read_text())
+        convert._labeler(original, p)
+        out["load_seconds"][names[p]] = time.perf_counter() - t0
+    openings = {}
+    for _ in range(ROUNDS):
+        for p in precisions:
+            fps, root = _convert_fps(paths, workdir, original, p)
+            out["fps_runs"].setdefault(names[p], []).append(fps)
+            openings[p] = _dataset_openings(root, paths)
+    for p in precisions:
+        out["fps"][names[p]] = float(np.median(out["fps_runs"][names[p]]))
+    inputs, truth = _labeler_inputs(paths, step=1)
     reference = OriginalLabeler.load(torch.load(original, weights_only=True), original, backend="torch")
-    with R3DReader(paths[0]) as r:
-        expected = reference.predict(np.stack([r.read_rgb(i) for i in range(len(r))]))
-    got = np.array([labels[str(i)]["gripper"] for i in range(len(expected))])
-    out["original_max_opening_diff"] = float(np.abs(got - expected).max())
-    out["original_runtime"] = load_labeler(original).backend
-    out["recordings"], out["frames"] = len(paths), frames
+    expected = reference.predict_prepared(inputs)
+    out["fp32_max_opening_diff"] = float(np.abs(openings["fp32"] - expected).max())
+    out["rmse"] = {p: float(np.sqrt(np.mean((o - truth) ** 2))) for p, o in openings.items()}
+    if "bf16" in openings:
+        diff = np.abs(openings["bf16"] - openings["fp32"])
+        out["bf16_vs_fp32"] = {"max": float(diff.max()), "mean": float(diff.mean())}
+    out["original_runtime"] = {p: convert._labeler(original, p).backend for p in precisions}
+    out["recordings"], out["frames"], out["training_steps"] = len(paths), len(expected), TRAINING_STEPS
     return out
 
 
@@ -186,7 +255,7 @@ def run(workdir: Path) -> dict:
         dt = time.perf_counter() - t0
         assert all(r.status == "converted" for r in res), [r.message for r in res if r.status != "converted"]
         results[name] = frames / dt
-    labelers = labeler_comparison(paths[:4], workdir, model)
+    labelers = labeler_comparison(paths[:4], paths[4:], workdir, model)
     return {"fps": results, "profile_ms_per_frame": profile_stages(paths[0], model), "frames": frames,
             "labelers": labelers}  # fmt: skip
 
@@ -224,12 +293,33 @@ def markdown(r: dict) -> str:
     lines += ["", f"**Gripper labelers** ({lab['recordings']} recordings x {N_FRAMES} frames at 1280x720, "
               "`convert_batch(workers=1)`: two decoding threads, labeler inference beside them; each labeler "
               "loaded once before timing). Goal with the original's `gripper_model.pth` (ResNet18 at 224 on the full "
-              "frame): >= 50 frames/s; the original converter measured 15.9 frames/s on these files.", "",
+              "frame): >= 50 frames/s; the original converter measured 15.9 frames/s on these files. The original's "
+              f"layout here is trained ({lab['training_steps']} batches of 32) on the other "
+              f"{N_RECORDINGS - lab['recordings']} recordings; its precisions were timed in turns, "
+              f"{len(next(iter(lab['fps_runs'].values())))} times each, median shown (all runs in brackets).", "",
               "| labeler | frames/s | load (s) |", "| --- | ---: | ---: |"]  # fmt: skip
-    lines += [f"| {name} | {fps:.0f} | {lab['load_seconds'].get(name, 0.0):.1f} |" for name, fps in lab["fps"].items()]
-    lines += ["", f"The original labeler runs on {lab['original_runtime']}; its openings in the converted dataset "
-              f"differ from the original's network in torch by at most {lab['original_max_opening_diff']:.1e} "
-              f"(bound 1e-5). 1-minute load average at the end: {os.getloadavg()[0]:.1f}.", ""]  # fmt: skip
+    for name, fps in lab["fps"].items():
+        runs = lab["fps_runs"].get(name)
+        spread = f" ({', '.join(f'{v:.0f}' for v in runs)})" if runs else ""
+        lines.append(f"| {name} | {fps:.0f}{spread} | {lab['load_seconds'].get(name, 0.0):.1f} |")
+    from stick_data.precision import BF16_OPENING_BOUND
+
+    runtime = ", ".join(f"{p} on {b}" for p, b in lab["original_runtime"].items())
+    lines += ["", f"The original labeler runs {runtime}. Over the {lab['frames']} frames: fp32 openings in the converted "
+              f"datasets differ from the original's network in torch by at most {lab['fp32_max_opening_diff']:.1e} "
+              "(bound 1e-5)"]  # fmt: skip
+    if "bf16_vs_fp32" in lab:
+        d = lab["bf16_vs_fp32"]
+        verdict = "within" if d["max"] <= BF16_OPENING_BOUND else "**outside**"
+        lines[-1] += (
+            f"; bf16 openings differ from fp32's by at most {d['max']:.4f} (mean {d['mean']:.4f}), {verdict} "
+            f"the bound of {BF16_OPENING_BOUND} (`stick_data.precision`)"
+        )
+    rmse = ", ".join(f"{p} {v:.4f}" for p, v in lab["rmse"].items())
+    lines[-1] += (
+        f". RMSE against the true openings: {rmse}. 1-minute load average at the end: {os.getloadavg()[0]:.1f}."
+    )
+    lines.append("")
     return "\n".join(lines) + "\n"
 
 
