@@ -116,13 +116,13 @@ TRAINING_STEPS = 150  # batches of 32 frames: ~2 minutes on 2 cores, validation 
 
 def _labeler_inputs(paths: list[Path], step: int) -> tuple[np.ndarray, np.ndarray]:
     """Every ``step``-th frame of each recording as the original labeler reads it, and its true opening."""
-    from stick_data.gripper.original import normalize_frame, pil_resize
+    from stick_data.gripper.original import OriginalLabeler
 
     inputs, openings = [], []
     for p in paths:
         with R3DReader(p) as r:
             for i in range(0, len(r), step):
-                inputs.append(normalize_frame(pil_resize(r.read_rgb(i))))
+                inputs.append(OriginalLabeler.prepare(r.read_rgb(i)))
                 openings.append(r.metadata.gripper[i])
     return np.stack(inputs), np.asarray(openings, np.float64)
 

@@ -63,8 +63,11 @@ def test_labeler_files_are_told_apart_by_their_keys(original_model, tmp_path):
     sd = torch.load(path, weights_only=True)
     del sd["regressor.6.weight"]
     torch.save(sd, tmp_path / "damaged.pth")
-    with pytest.raises(ValueError, match=r"damaged\.pth: not the original Dobb-E gripper model layout.*regressor\.6"):
+    with pytest.raises(
+        ValueError, match=r"damaged\.pth: not the original Dobb-E gripper model layout.*regressor\.6"
+    ) as e:
         load_labeler(tmp_path / "damaged.pth")
+    assert str(e.value).count("damaged.pth") == 1
     torch.save({"fc.weight": torch.zeros(2)}, tmp_path / "other.pth")
     with pytest.raises(ValueError, match=r"other\.pth: not a gripper labeler checkpoint"):
         load_labeler(tmp_path / "other.pth")
@@ -124,8 +127,9 @@ def test_bf16_is_refused_where_the_cpu_would_emulate_it(original_model, monkeypa
 
     path, _ = original_model
     monkeypatch.setattr(policy.bf16, "bf16_supported", lambda: False)
-    with pytest.raises(ValueError, match=r"gripper_model\.pth: .*bf16 needs a CPU with native bf16.*use fp32"):
+    with pytest.raises(ValueError, match=r"gripper_model\.pth: .*bf16 needs a CPU with native bf16.*use fp32") as e:
         load_labeler(path, precision="bf16")
+    assert str(e.value).count("gripper_model.pth") == 1
 
 
 @needs_bf16

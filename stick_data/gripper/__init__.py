@@ -37,10 +37,7 @@ def load_labeler(path: str | os.PathLike, device: str | torch.device = "cpu", th
 
     payload = read_file(path, device)
     if is_original_state_dict(payload):
-        try:
-            return OriginalLabeler.load(payload, path, threads=threads, precision=precision)
-        except ValueError as e:
-            raise ValueError(f"{path}: {e}") from None
+        return OriginalLabeler.load(payload, path, threads=threads, precision=precision)
     if precision != "fp32":
         raise ValueError(f"{path}: precision {precision} applies to the original Dobb-E gripper_model.pth only; "
                          "this is our labeler, which runs in fp32")  # fmt: skip

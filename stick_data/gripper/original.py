@@ -136,6 +136,8 @@ def _bf16_runner(net: nn.Module, threads: int, size: int):
     graphs(torch.zeros(size, 3, INPUT_SIZE, INPUT_SIZE))
 
     def run(x: torch.Tensor) -> np.ndarray:
+        # OpenMP keeps a thread count per calling thread, and the converter infers on a thread of its own
+        # (one per recording): set here, the count reaches the thread that runs the graph.
         torch.set_num_threads(threads)
         n = len(x)
         if n < size:
@@ -178,13 +180,19 @@ class OriginalLabeler:
 
     @classmethod
     def load(cls, state_dict: Mapping[str, torch.Tensor], source: str | os.PathLike, **kw) -> OriginalLabeler:
-        return cls(load_original(state_dict, str(Path(source))), **kw)
+        """``ValueError`` naming ``source`` for a file not in the original's layout or a precision refused here."""
+        net = load_original(state_dict, str(Path(source)))
+        try:
+            return cls(net, **kw)
+        except ValueError as e:
+            raise ValueError(f"{Path(source)}: {e}") from None
 
     @torch.inference_mode()
     def _torch(self, x: torch.Tensor) -> np.ndarray:
         return self.net(x).numpy()
 
-    def prepare(self, full_rgb: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def prepare(full_rgb: np.ndarray) -> np.ndarray:
         """Full frame -> the network's (3, 224, 224) float32 input (resized and normalized in the decoding
         threads, so the inference thread only runs the network)."""
         return normalize_frame(pil_resize(full_rgb))
