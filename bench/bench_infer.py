@@ -265,16 +265,18 @@ def trained_precision_errors() -> list[dict]:
 
     rows = []
     for ckpt, root in trained_checkpoints():
+        try:
+            cfg = load(ckpt).config
+        except ValueError as e:
+            rows.append({"checkpoint": str(ckpt), "error": str(e)})
+            continue
+        size = cfg.get("preprocess", {}).get("image_size", "?")
+        model = f"{cfg['model']['encoder']} {'RGB-D' if cfg['model']['use_depth'] else 'RGB'} {size}"
         for precision in PRECISIONS:
             try:
-                report = quantize_checkpoint(ckpt, root, precision=precision)
+                rows.append({**quantize_checkpoint(ckpt, root, precision=precision), "model": model})
             except ValueError as e:
                 rows.append({"checkpoint": str(ckpt), "error": str(e)})
-                continue
-            cfg = load(ckpt).config
-            size = cfg.get("preprocess", {}).get("image_size", "?")
-            rows.append({**report, "model": f"{cfg['model']['encoder']} {'RGB-D' if cfg['model']['use_depth'] else 'RGB'} "
-                                            f"{size}"})  # fmt: skip
     return rows
 
 
