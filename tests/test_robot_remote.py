@@ -4,7 +4,6 @@ refused, and whatever the server does, the robot-side client only ever raises Po
 from __future__ import annotations
 
 import socket
-import struct
 import threading
 import time
 
@@ -75,13 +74,11 @@ def _raw(server) -> socket.socket:
     return sock
 
 
-def _authenticated(server) -> tuple[socket.socket, bytes]:
+def _authenticated(server) -> tuple[socket.socket, remote.SessionKeys]:
     sock = socket.create_connection(server.address, timeout=2.0)
-    hello, _ = remote.recv_message(sock)
-    remote.send_message(sock, {"type": "auth", "proof": remote._proof(TOKEN, hello["nonce"])})
-    key = remote._session_key(TOKEN, hello["nonce"])
-    assert remote.recv_message(sock, key=key)[0]["type"] == "ready"
-    return sock, key
+    keys, info = remote.client_handshake(sock, TOKEN, time.monotonic() + 2.0)
+    assert info == {"axis_change": "landscape", "gripper_threshold": 0.4}
+    return sock, keys
 
 
 def _closed(sock: socket.socket) -> bool:
@@ -96,28 +93,39 @@ def test_garbage_and_oversized_frames_drop_the_connection(server):
     sock.sendall(b"GET / HTTP/1.1\r\n\r\n")
     assert _closed(sock)
     sock = _raw(server)
-    sock.sendall(struct.pack("!4sII", b"DOBE", 100, 2**31))  # claims 2 GB: refused before reading
+    sock.sendall(remote.PREFIX.pack(b"DOBE", 100, 2**31, 32))  # claims 2 GB: refused before reading
+    assert _closed(sock)
+    sock = _raw(server)
+    sock.sendall(remote.PREFIX.pack(b"DOBE", 2, 0, 7) + b"{}")  # a MAC length no key makes
     assert _closed(sock)
     time.sleep(0.1)
-    assert any("bad magic" in r for r in server.refused) and any("exceeds" in r for r in server.refused)
+    refused = " | ".join(server.refused)
+    assert "bad magic" in refused and "exceeds" in refused and "MAC length 7" in refused
 
 
-def test_unsigned_replayed_and_mistyped_requests_are_refused(server):
-    sock, key = _authenticated(server)
+def test_unsigned_misdirected_replayed_and_mistyped_requests_are_refused(server):
+    sock, keys = _authenticated(server)
     remote.send_message(sock, {"type": "act", "seq": 1}, {"rgb": RGB, "depth": DEPTH})  # no signature
     assert _closed(sock)
-    sock, key = _authenticated(server)
-    remote.send_message(sock, {"type": "act", "seq": 5}, {"rgb": RGB, "depth": DEPTH}, key=key)  # wrong sequence
+    sock, keys = _authenticated(server)
+    remote.send_message(sock, {"type": "act", "seq": 1}, {"rgb": RGB}, key=keys.s2c)  # the server's own key
     assert _closed(sock)
-    sock, key = _authenticated(server)
-    remote.send_message(sock, {"type": "act", "seq": 1}, {"rgb": RGB.astype(np.float32), "depth": DEPTH}, key=key)
-    reply, _ = remote.recv_message(sock, key=key)
-    assert reply["type"] == "error" and "uint8" in reply["error"]
-    remote.send_message(sock, {"type": "act", "seq": 2}, {"rgb": RGB.astype(np.int64)}, key=key)  # dtype not allowed
+    sock, keys = _authenticated(server)
+    remote.send_message(sock, {"type": "act", "seq": 5}, {"rgb": RGB, "depth": DEPTH}, key=keys.c2s)  # wrong sequence
+    assert _closed(sock)
+    sock, keys = _authenticated(server)
+    remote.send_message(sock, {"type": "act", "seq": 1}, {"rgb": RGB.astype(np.float32), "depth": DEPTH}, key=keys.c2s)
+    reply, _ = remote.recv_message(sock, key=keys.s2c)
+    assert reply["type"] == "error" and reply["seq"] == 1 and "uint8" in reply["error"]
+    remote.send_message(
+        sock, {"type": "act", "seq": 2}, {"rgb": RGB.astype(np.int64)}, key=keys.c2s
+    )  # dtype not allowed
     assert _closed(sock)
     time.sleep(0.1)
     assert server.served == 0
-    assert any("signature" in r for r in server.refused) and any("sequence" in r for r in server.refused)
+    refused = " | ".join(server.refused)
+    assert "unsigned" in refused and "signature" in refused and "sequence 5, expected 1" in refused
+    assert "dtype must be one of" in refused
 
 
 def test_a_slow_policy_times_out_and_the_client_recovers():
@@ -145,14 +153,12 @@ def test_a_hostile_server_can_only_make_the_client_give_up():
         for reply in replies:
             conn, _ = listener.accept()
             with conn:
-                if reply is None:  # a well-formed hello, then a 9-element "action" with a valid signature
-                    remote.send_message(conn, {"type": "hello", "nonce": "ab" * 16,
-                                               "policy": {"axis_change": "landscape", "gripper_threshold": 0.5}})  # fmt: skip
-                    remote.recv_message(conn)
-                    key = remote._session_key(TOKEN, "ab" * 16)
-                    remote.send_message(conn, {"type": "ready", "seq": 0}, key=key)
-                    header, _ = remote.recv_message(conn, key=key)
-                    remote.send_message(conn, {"type": "action", "seq": header["seq"], "action": [0.0] * 9}, key=key)
+                if reply is None:  # a genuine handshake, then a 9-element "action" with a valid signature
+                    info = {"axis_change": "landscape", "gripper_threshold": 0.5}
+                    keys = remote.server_handshake(conn, TOKEN, info, time.monotonic() + 2.0)
+                    header, _ = remote.recv_message(conn, key=keys.c2s)
+                    remote.send_message(conn, {"type": "action", "seq": header["seq"], "action": [0.0] * 9},
+                                        key=keys.s2c)  # fmt: skip
                     time.sleep(0.2)
                 else:
                     conn.sendall(reply)
