@@ -63,7 +63,7 @@ def run() -> dict:
     pre = PreprocessConfig(image_size=224, use_depth=True)
     stats = ActionStats(np.zeros(7), np.full(7, 0.01))
     kin = StretchKinematics()
-    planner = MotionPlanner(kin, "landscape", 0.5)
+    planner = MotionPlanner(kin, 0.5)
     with tempfile.TemporaryDirectory() as tmp:
         onnx = OnnxModel(export_onnx(model, 224, True, Path(tmp) / "policy.onnx"))
         with StretchEnv("drawer_open", seed=0) as env:  # 640x480 RGB + 256x192 depth, as the iPhone streams

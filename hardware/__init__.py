@@ -6,15 +6,17 @@ computed from the mount's design (``hardware.design``), the same numbers the pri
 built from (``hardware.parts``, which needs the ``[hardware]`` extra; see hardware/README.md).
 """
 
-from .iphone import IPHONE_HFOV_DEG, IPHONE_SIZE, iphone_fovy, phone_body_centre, pinhole_intrinsics
-from .iphone_mount import DOBBE_MOUNT, IPhoneMount
+from .iphone import IPHONE_HFOV_DEG, IPHONE_SIZE, iphone_fovy, phone_body_pose, pinhole_intrinsics
+from .iphone_mount import DOBBE_MOUNT, MOUNTS, IPhoneMount, mount_for
 
 __all__ = [
     "DOBBE_MOUNT",
+    "MOUNTS",
     "IPHONE_HFOV_DEG",
     "IPHONE_SIZE",
     "IPhoneMount",
     "iphone_fovy",
-    "phone_body_centre",
+    "mount_for",
+    "phone_body_pose",
     "pinhole_intrinsics",
 ]

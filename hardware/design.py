@@ -1,16 +1,21 @@
 """The mount's design parameters and the frames they define (millimetres; no CAD kernel needed).
 
-One set of numbers places the phone: ``MountDesign.lens_on_wrist`` (where the main lens's optical centre
-sits in the Stretch's ``link_wrist_roll`` frame, and in the Stick's wrist frame W, which is the same
-frame on the Stick) and ``tilt_deg`` (the phone leans toward the fingers). The phone clamp's pocket is
-cut around each phone so that *its* lens lands on that point, which is why ``DOBBE_MOUNT`` is the same
-for every phone in ``hardware.phones`` and why the grabber and robot clamps are the same for all of
-them: only the phone clamp top and bottom change with the phone.
+One design per robot model (``MOUNT_VARIANTS``): ``stretch2`` (Dex Wrist and the standard gripper, the
+original Dobb-E pose) and ``stretch3`` (SG3 gripper with its D405). One set of numbers places the phone:
+``MountDesign.lens_on_wrist`` (where the main lens's optical centre sits in the Stretch's
+``link_wrist_roll`` frame, and in the Stick's wrist frame W, which is the same frame on the Stick) and
+``tilt_deg`` (the phone leans toward the fingers). The phone lies in landscape as in the original's
+photos: long side horizontal (along ``link_wrist_roll``'s x), lens on its lower edge, screen toward the
+operator. The phone clamp's pocket is cut around each phone so that *its* lens lands on that point, which
+is why a variant's mount is the same for every phone in ``hardware.phones`` and why the grabber and robot
+clamps are the same for all of them: only the phone clamp top and bottom change with the phone.
 
-Frames (all right-handed, millimetres):
+Frames (all right-handed, millimetres; every camera frame looks along its -z):
 
-- ``C``: ARKit's camera frame (x along the phone's long side toward its bottom, y across toward the lens
-  edge, z out of the screen; the camera looks along -z).
+- ``S``: the camera link, the frame of the URDF's camera joint and of Record3D <= 1.10's portrait files
+  (x down, y along ``link_wrist_roll``'s x, z toward the operator), tilted ``tilt_deg`` toward the fingers.
+- ``C``: ARKit's camera frame, ``S @ Rz(-90)`` for this hold (``stick_data.pose.ARKIT_IN_CAMERA_LINK``): x
+  along the phone's long side toward its bottom, y across toward the lens edge, z out of the screen.
 - ``L`` (lens frame): C moved ``lens_standoff`` along +z, onto the back glass. The phone's back lies on
   L's z = 0 plane, its body at 0 <= z <= depth; the clamp's back plate at -plate <= z <= 0.
 - ``I`` (interface): L moved to ``interface_at`` on the back plate's outer face; the grabber clamp and
@@ -23,15 +28,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stick_data.pose import ARKIT_IN_CAMERA_LINK
+
 from .phones import Phone
 
 
 @dataclass(frozen=True)
 class MountDesign:
-    # Where the clamp puts the phone's camera in link_wrist_roll (mm) and how far it leans toward the
-    # fingers: the pose of the original Dobb-E robot mount.
-    lens_on_wrist: tuple[float, float, float] = (0.0, -90.0, 47.0)
-    tilt_deg: float = 15.0
+    robot: str = "stretch3"  # the robot model the mount is built for (a key of MOUNT_VARIANTS)
+    # Where the clamp puts the phone's camera in link_wrist_roll (mm) and how far it leans toward the fingers.
+    lens_on_wrist: tuple[float, float, float] = (0.0, -125.0, 80.0)
+    tilt_deg: float = 30.0
     lens_standoff: float = 1.0  # the camera's optical centre stands this far proud of the back glass (estimated)
     # Phone clamp
     clearance: float = 0.4  # pocket play on each long edge and at the top edge
@@ -48,30 +55,52 @@ class MountDesign:
     interface_half: tuple[float, float] = (20.0, 18.0)  # half size of the clamps' interface plate
     interface_holes: tuple[float, float] = (15.0, 12.0)  # M3 hole offsets from the interface centre
     interface_thickness: float = 6.0  # room for M3 heat-set inserts (5.7 mm long)
-    # Robot clamp: a collar around the gripper's body (link_wrist_roll frame). The width is the SG3
-    # body's (66.4 mm, Hello Robot's URDF mesh); the section height and place are estimates: measure yours.
-    gripper_section: tuple[float, float] = (66.4, 30.0)  # across (x), height (y)
-    gripper_centre_y: float = 0.0
-    collar_z: tuple[float, float] = (55.0, 85.0)
+    # Robot clamp: a collar around the gripper's body (link_wrist_roll frame), sized on Hello Robot's URDF mesh:
+    # the SG3 body's bounding section between the wrist-roll link and the D405's bracket (it tapers 3.5 mm
+    # toward the wrist there, so the pads bear at the collar's front edge).
+    gripper_section: tuple[float, float] = (57.3, 80.0)  # across (x), height (y)
+    gripper_centre_y: float = 5.7
+    collar_z: tuple[float, float] = (27.0, 40.0)
     collar_wall: float = 5.0
     pad: float = 2.0  # TPU liner between the collar and the gripper
-    # Stick: the reacher-grabber's pole (estimated 22 mm tube) runs below the phone's lower end
+    # Stick: the reacher-grabber's pole (estimated 22 mm tube) runs along W's z axis, where the robot's gripper
+    # body is, so that the grabber's jaws end where the robot's fingers do
     pole_diameter: float = 22.0
-    pole_y: float = 45.0
+    pole_y: float = 0.0
     pole_z: tuple[float, float] = (55.0, 85.0)
     pole_clamp_wall: float = 5.0
 
 
-DEFAULT_DESIGN = MountDesign()
+# The Stretch 2's pose is the original's URDF camera joint, (0, -0.09, 0.047) m, rpy (pi, 15 deg, pi/2), on
+# the ~43 mm standard gripper. On a Stretch 3 that pose puts the SG3's D405 over ~77 % of the image, so its
+# mount sits higher and further forward and leans more, which keeps the fingertips where the original's
+# frames show them (docs/hardware-search.md).
+MOUNT_VARIANTS: dict[str, MountDesign] = {
+    # The standard gripper's body is 43.2 x 55.6 mm (servo below) between its wrist flange and finger pivots.
+    "stretch2": MountDesign(robot="stretch2", lens_on_wrist=(0.0, -90.0, 47.0), tilt_deg=15.0,
+                            gripper_section=(43.2, 55.6), gripper_centre_y=14.3, collar_z=(30.5, 45.0)),  # fmt: skip
+    "stretch3": MountDesign(),
+}
+DEFAULT_ROBOT = "stretch3"  # the simulated Stretch is a Stretch 3
+DEFAULT_DESIGN = MOUNT_VARIANTS[DEFAULT_ROBOT]
 
 
-def camera_rotation(design: MountDesign = DEFAULT_DESIGN) -> np.ndarray:
-    """ARKit camera axes in link_wrist_roll: the phone stands portrait with its lens end away from the
-    fingers (-y), back glass toward the fingers (+z), leaning ``tilt_deg`` about x toward them."""
+def mount_design(robot: str) -> MountDesign:
+    """The mount variant for robot model ``robot`` (``stretch2`` | ``stretch3``)."""
+    try:
+        return MOUNT_VARIANTS[robot]
+    except KeyError:
+        raise ValueError(f"robot model must be one of {sorted(MOUNT_VARIANTS)}, got {robot!r}") from None
+
+
+def camera_link_rotation(design: MountDesign = DEFAULT_DESIGN) -> np.ndarray:
+    """S's axes in link_wrist_roll: x down (link_wrist_roll's y at home), y along link_wrist_roll's x, z toward
+    the operator, the whole leaning ``tilt_deg`` about link_wrist_roll's x so that the view dips toward the
+    fingers."""
     t = np.radians(design.tilt_deg)
-    x_cam = np.array([0.0, np.cos(t), -np.sin(t)])  # down the phone's long side
-    y_cam = np.array([1.0, 0.0, 0.0])  # across the phone, toward the lens edge
-    return np.column_stack([x_cam, y_cam, np.cross(x_cam, y_cam)])
+    x_link = np.array([0.0, np.cos(t), -np.sin(t)])
+    y_link = np.array([1.0, 0.0, 0.0])
+    return np.column_stack([x_link, y_link, np.cross(x_link, y_link)])
 
 
 def frame(rotation: np.ndarray, origin) -> np.ndarray:
@@ -81,9 +110,14 @@ def frame(rotation: np.ndarray, origin) -> np.ndarray:
     return t
 
 
+def camera_link_in_wrist(design: MountDesign = DEFAULT_DESIGN) -> np.ndarray:
+    """4x4 link_wrist_roll -> S (mm): the URDF's camera joint."""
+    return frame(camera_link_rotation(design), design.lens_on_wrist)
+
+
 def camera_in_wrist(design: MountDesign = DEFAULT_DESIGN) -> np.ndarray:
-    """4x4 link_wrist_roll -> C (mm)."""
-    return frame(camera_rotation(design), design.lens_on_wrist)
+    """4x4 link_wrist_roll -> C (mm): ARKit's camera frame, which the phone's body is laid out in."""
+    return frame(camera_link_rotation(design) @ ARKIT_IN_CAMERA_LINK, design.lens_on_wrist)
 
 
 def lens_in_wrist(design: MountDesign = DEFAULT_DESIGN) -> np.ndarray:

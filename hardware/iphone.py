@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .design import DEFAULT_DESIGN, phone_body_centre_in_camera
+from stick_data.pose import ARKIT_IN_CAMERA_LINK, make_transform
+
+from .design import DEFAULT_DESIGN, MountDesign, phone_body_centre_in_camera
 from .phones import DEFAULT_PHONE, phone
 
 # iPhone main ("wide", 26 mm equivalent) camera: 4:3 sensor, 67 degrees across its long side
@@ -17,8 +19,9 @@ def iphone_fovy(width: int, height: int, hfov_deg: float = IPHONE_HFOV_DEG) -> f
     """Vertical field of view (degrees) of a landscape iPhone frame of ``width`` x ``height`` pixels.
 
     MuJoCo cameras take ``fovy``; an iPhone frame is a crop of the 4:3 sensor along its short side,
-    so the long side keeps ``hfov_deg`` and the short side shrinks with the aspect ratio. Frames from
-    the camera are landscape (its x axis is the sensor's long side): a portrait frame is a rotated one.
+    so the long side keeps ``hfov_deg`` and the short side shrinks with the aspect ratio. The simulated
+    phone renders the upright landscape view; a portrait frame (Record3D's USB stream, its old files) is a
+    turned one.
     """
     if width < height:
         raise ValueError(f"render {width}x{height} from the iPhone camera in landscape and rotate for portrait")
@@ -33,7 +36,10 @@ def pinhole_intrinsics(width: int, height: int, fovy_deg: float) -> np.ndarray:
     return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
 
 
-def phone_body_centre() -> tuple[float, float, float]:
-    """Centre of the default phone's body in its camera frame (m): ARKit x runs from the lens end along the
-    long side, y toward the lens side, and the body sits ``lens_standoff`` behind the lens (+z)."""
-    return tuple(v / 1000.0 for v in phone_body_centre_in_camera(phone(DEFAULT_PHONE), DEFAULT_DESIGN))
+def phone_body_pose(design: MountDesign = DEFAULT_DESIGN) -> np.ndarray:
+    """4x4 (m) of the default phone's body box in the camera link S: its axes run along the long side, the
+    short side and the thickness (``IPHONE_SIZE``), which are ARKit's x, y and z, and its centre is where
+    the body lies from the lens (ARKit x from the lens end along the long side, y toward the lens edge,
+    ``lens_standoff`` behind the lens)."""
+    centre_c = np.array(phone_body_centre_in_camera(phone(DEFAULT_PHONE), design)) / 1000.0
+    return make_transform(ARKIT_IN_CAMERA_LINK, ARKIT_IN_CAMERA_LINK @ centre_c)

@@ -6,14 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .design import DEFAULT_DESIGN, MountDesign, camera_in_wrist, rpy_from_matrix
+from .design import DEFAULT_DESIGN, MOUNT_VARIANTS, MountDesign, camera_link_in_wrist, mount_design, rpy_from_matrix
 
 
 @dataclass(frozen=True)
 class IPhoneMount:
     """A fixed joint from ``parent_link`` to the phone's camera frame.
 
-    The camera frame is ARKit's camera frame: x right, y up, z toward the viewer (the camera
+    The camera frame is the camera link S (``hardware.design``): the frame of Record3D's portrait files and
+    of its USB stream, x down and y right with the phone in landscape, z toward the operator (the camera
     looks along -z). ``rpy`` is URDF roll-pitch-yaw (fixed axes x, then y, then z).
     """
 
@@ -42,7 +43,7 @@ class IPhoneMount:
     @classmethod
     def from_design(cls, design: MountDesign = DEFAULT_DESIGN) -> IPhoneMount:
         """Where the printed robot clamp (``hardware.parts``) puts the phone's camera."""
-        t = camera_in_wrist(design)
+        t = camera_link_in_wrist(design)
         t[:3, 3] /= 1000.0  # the design is in millimetres
         return cls.from_transform(t)
 
@@ -63,6 +64,13 @@ class IPhoneMount:
         return t
 
 
-# The printed mount's camera pose: the original Dobb-E code's (0, -0.09, 0.047) m, rpy (pi, 15 deg, pi/2),
-# which that code rounded to (3.14, 0.261799, 1.57). `robot-server calibrate-mount` measures a real one.
-DOBBE_MOUNT = IPhoneMount.from_design()
+# The printed mounts' camera poses, one per robot model. stretch2 is the original Dobb-E code's
+# (0, -0.09, 0.047) m, rpy (pi, 15 deg, pi/2), which that code rounded to (3.14, 0.261799, 1.57).
+# `robot-server calibrate-mount` measures a real one.
+MOUNTS: dict[str, IPhoneMount] = {name: IPhoneMount.from_design(d) for name, d in MOUNT_VARIANTS.items()}
+DOBBE_MOUNT = IPhoneMount.from_design(DEFAULT_DESIGN)  # the simulated Stretch 3's
+
+
+def mount_for(robot: str) -> IPhoneMount:
+    """The printed mount's camera joint on robot model ``robot`` (``stretch2`` | ``stretch3``)."""
+    return IPhoneMount.from_design(mount_design(robot))

@@ -9,8 +9,11 @@ the residual, how far it is from ``hardware.DOBBE_MOUNT``) and ``stretch_iphone.
 calibrated camera joint). The wrist returns to where it started.
 
 Pose sources, by camera type: ``record3d`` reads ``Record3DStream.get_camera_pose()`` (``CameraPose`` with
-qx, qy, qz, qw, tx, ty, tz: camera-to-world in ARKit's axes, record3d 1.4.1); ``sim`` reads the simulated
-camera's pose and adds ARKit-like errors (``ArkitNoise``) in a world frame of its own, as ARKit's is.
+qx, qy, qz, qw, tx, ty, tz: camera-to-world, record3d 1.4.1). The USB stream is portrait, and its poses are
+taken to follow its frames' axes as the files' do (the old app's portrait frame S, which is the URDF's
+camera link: docs/formats.md, "The chain of frames"), so X is the camera joint itself. ``sim`` reads the
+simulated camera link's pose and adds ARKit-like errors (``ArkitNoise``) in a world frame of its own, as
+ARKit's is. ``--robot-model`` names the URDF and the nominal mount (``hardware.MOUNTS``).
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware import DOBBE_MOUNT, IPhoneMount
+from hardware import DOBBE_MOUNT, IPhoneMount, mount_for
 from hardware.calibration import DegenerateMotion, HandEyeResult, mean_pose, solve_hand_eye
+from hardware.design import DEFAULT_ROBOT
 from hardware.stretch import WRIST_COMMANDS, StretchJointState, WristLimits
 from stick_data import pose
 from stick_data.atomic import write_bytes_atomic
@@ -139,11 +143,14 @@ class Calibration:
     mount: IPhoneMount
     stations_used: int
     stations_skipped: int
+    robot_model: str = DEFAULT_ROBOT
 
-    def report(self, nominal: IPhoneMount = DOBBE_MOUNT) -> dict:
+    def report(self) -> dict:
+        nominal = mount_for(self.robot_model)
         mm, deg = self.result.distance_from(nominal.transform())
         return {
             "mount": asdict(self.mount),
+            "robot_model": self.robot_model,
             "residual": {"rotation_deg": round(self.result.rotation_residual_deg, 4),
                          "translation_mm": round(self.result.translation_residual_mm, 3)},
             "from_nominal": {"translation_mm": round(mm, 3), "rotation_deg": round(deg, 4), "nominal": asdict(nominal)},
@@ -176,12 +183,14 @@ def calibrate(robot, poses, wrist_pose: Callable[[StretchJointState], np.ndarray
     return Calibration(result, mount, len(wrists), skipped)
 
 
-def kinematic_wrist_pose() -> Callable[[StretchJointState], np.ndarray]:
+def kinematic_wrist_pose(robot_model: str = DEFAULT_ROBOT) -> Callable[[StretchJointState], np.ndarray]:
     """link_wrist_roll in the URDF's root frame from the measured joints (the IK's own forward kinematics)."""
+    from hardware.stretch.urdf import build_urdf
+
     from .kinematics import StretchKinematics
 
-    kin = StretchKinematics()
-    to_wrist = pose.invert_transform(DOBBE_MOUNT.transform())  # the URDF's camera link sits at the nominal mount
+    kin = StretchKinematics(urdf=build_urdf(robot=robot_model))
+    to_wrist = pose.invert_transform(mount_for(robot_model).transform())  # the URDF's camera link: the nominal mount
     return lambda state: kin.camera_pose(state) @ to_wrist
 
 
@@ -190,7 +199,7 @@ def write_outputs(cal: Calibration, out: Path) -> dict:
 
     out.mkdir(parents=True, exist_ok=True)
     report = cal.report()
-    urdf = write_urdf(out / "stretch_iphone.urdf.tmp", cal.mount)
+    urdf = write_urdf(out / "stretch_iphone.urdf.tmp", cal.mount, cal.robot_model)
     urdf.replace(out / "stretch_iphone.urdf")
     report["urdf"] = str(out / "stretch_iphone.urdf")
     write_bytes_atomic(out / "mount.json", (json.dumps(report, indent=2) + "\n").encode())
@@ -209,7 +218,13 @@ def _pose_source_kind(args, setup) -> str:
 
 def run(args) -> int:
     from .registry import make_camera, make_robot
+    from .runner import robot_model
 
+    try:
+        robot_model({"robot": args.robot, "robot_model": args.robot_model})
+    except ValueError as e:
+        print(f"calibrate-mount: {e}", file=sys.stderr)
+        return 2
     cfg = {"robot": args.robot, "camera": args.camera, "task": args.task, "seed": args.seed,
            "camera_device": args.camera_device, "rgb_size": (320, 240)}  # fmt: skip
     setup = make_robot(cfg)
@@ -218,7 +233,10 @@ def run(args) -> int:
         kind = _pose_source_kind(args, setup)
         camera = make_camera(cfg, setup)
         poses = POSE_SOURCES[kind](setup, camera, args)
-        cal = calibrate(setup.robot, poses, kinematic_wrist_pose(), frames=args.frames, settle_s=args.settle)
+        cal = calibrate(
+            setup.robot, poses, kinematic_wrist_pose(args.robot_model), frames=args.frames, settle_s=args.settle
+        )
+        cal.robot_model = args.robot_model
     except DegenerateMotion as e:
         print(f"calibrate-mount: cannot solve the mount: {e}", file=sys.stderr)
         return 1
@@ -244,6 +262,12 @@ def add_parser(sub) -> None:
                        description=__doc__.split("\n\n")[1])  # fmt: skip
     c.add_argument("--out", required=True, help="folder for mount.json and stretch_iphone.urdf")
     c.add_argument("--robot", default="sim", help="sim | stretch")
+    c.add_argument(
+        "--robot-model",
+        default=DEFAULT_ROBOT,
+        choices=("stretch3", "stretch2"),
+        help="stretch3 (SG3 + D405; the simulated Stretch) | stretch2 (Dex Wrist, standard gripper)",
+    )
     c.add_argument("--camera", default="auto", help="auto | record3d | sim")
     c.add_argument("--camera-device", type=int, default=0, help="record3d: index of the connected iPhone")
     c.add_argument("--task", default="drawer_open", help="sim: the home the robot stands in")

@@ -1,6 +1,7 @@
 """``robot-server``: ``run`` (the control loop, Hydra: ``configs/robot/default.yaml``), ``serve-policy``
-(remote inference on a GPU computer), ``urdf`` (the Stretch-with-iPhone URDF the IK uses) and
-``calibrate-mount`` (measure the phone's pose on the wrist, ``robot_server.calibrate_mount``)."""
+(remote inference on a GPU computer), ``urdf`` (the Stretch-with-iPhone URDF the IK uses), ``plan`` (the
+joint motion one action would command, ``robot_server.plan``) and ``calibrate-mount`` (measure the phone's
+pose on the wrist, ``robot_server.calibrate_mount``)."""
 
 from __future__ import annotations
 
@@ -37,8 +38,8 @@ def run_loop(overrides: list[str]) -> int:
 def run_urdf(args: argparse.Namespace) -> int:
     from hardware.stretch.urdf import write_urdf
 
-    path = write_urdf(args.out)
-    print(f"{path}: Stretch SE3 + dex wrist with the base-x joint and the iPhone camera link")
+    path = write_urdf(args.out, robot=args.robot_model)
+    print(f"{path}: {args.robot_model} with the base-x joint and the iPhone camera link at its mount variant")
     return 0
 
 
@@ -85,11 +86,19 @@ def main(argv: list[str] | None = None) -> int:
     s.set_defaults(handler=run_serve)
     u = sub.add_parser("urdf", help="write the Stretch-with-iPhone URDF the IK uses",
                        description="Write the Stretch URDF with the virtual base-x joint and the iPhone camera "
-                       "link at the mount pose (hardware.DOBBE_MOUNT).")  # fmt: skip
+                       "link at the robot model's mount variant (hardware.MOUNTS).")  # fmt: skip
     u.add_argument("--out", type=Path, required=True, help="URDF file to write")
+    u.add_argument(
+        "--robot-model",
+        default="stretch3",
+        choices=("stretch2", "stretch3"),
+        help="stretch3 (SE3, SG3 + D405) | stretch2 (RE2, Dex Wrist and standard gripper)",
+    )
     u.set_defaults(handler=run_urdf)
     from .calibrate_mount import add_parser as add_calibrate_mount
+    from .plan import add_parser as add_plan
 
+    add_plan(sub)
     add_calibrate_mount(sub)
     args = p.parse_args(argv)
     return int(args.handler(args) or 0)

@@ -1,8 +1,10 @@
 """Every episode on disk: ``<name>.r3d`` (the frames the policy saw, depth, camera poses from FK) and
 ``<name>.json`` (actions, plans, joint states, timings, why it ended).
 
-The ``.r3d`` is a genuine Record3D file with our ``gripper`` key (the measured finger opening, 0..1),
-so ``stick-data inspect`` reads it back and ``stick-data convert`` turns robot episodes into a dataset.
+The ``.r3d`` is a genuine Record3D file with our ``gripper`` key (the measured finger opening, 0..1), written
+as today's app writes one (upright landscape frames, poses in the landscape-file frame N), so ``stick-data
+inspect`` reads it back and ``stick-data convert`` turns robot episodes into a dataset with the labels a
+Stick recording of the same motion gets.
 Both files are written to temporary names and renamed, so a crash never leaves half an episode.
 """
 
@@ -15,6 +17,7 @@ import numpy as np
 
 from hardware import iphone_fovy, pinhole_intrinsics
 from hardware.stretch import GRIPPER_RANGE, StretchJointState
+from stick_data import pose
 from stick_data.atomic import write_bytes_atomic
 from stick_data.r3d import R3DWriter
 
@@ -37,7 +40,8 @@ class EpisodeRecorder:
 
     def add_frame(self, rgb: np.ndarray, depth: np.ndarray, timestamp: float, camera_pose: np.ndarray,
                   joints: StretchJointState, intrinsics: np.ndarray | None = None) -> None:  # fmt: skip
-        """One observation; ``camera_pose``: 4x4 camera (ARKit axes) in the robot's root frame."""
+        """One observation (landscape, as the policy saw it); ``camera_pose``: 4x4 camera link S in the robot's
+        root frame."""
         if self._writer is None:
             h, w = rgb.shape[:2]
             k = intrinsics if intrinsics is not None else pinhole_intrinsics(w, h, iphone_fovy(w, h))
@@ -45,7 +49,8 @@ class EpisodeRecorder:
                                      extra_metadata={"source": "robot-server"})  # fmt: skip
             self._t0 = timestamp
         opening = float(np.clip(joints.gripper / GRIPPER_RANGE[1], 0.0, 1.0))
-        self._writer.add_frame(rgb, depth.astype(np.float32), camera_pose, timestamp=timestamp - self._t0,
+        written = pose.camera_link_to_file_pose(camera_pose, "landscape")
+        self._writer.add_frame(rgb, depth.astype(np.float32), written, timestamp=timestamp - self._t0,
                                gripper=opening)  # fmt: skip
 
     def add_step(self, record: dict) -> None:

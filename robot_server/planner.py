@@ -1,8 +1,9 @@
 """One policy action -> joint targets for the Stretch, through the safety limits (formats.md section 6).
 
-The policy predicts the next camera motion ``A`` in the dataset's axis convention; it is turned back
-into a motion of the iPhone camera ``A_cam = P.T @ A @ P`` with the P the training data used (recorded
-in the checkpoint), clipped, applied to the camera's current pose from FK (``goal = FK(q) @ A_cam``),
+The policy predicts the next camera motion ``A`` in the label frame (x right, y toward the tips, z up);
+it is turned back into a motion of the URDF's camera link ``A_cam = P.T @ A @ P`` with ``P_portrait``
+whatever app version recorded the training data: the link is the portrait-file frame S, and the labels of
+both app versions land in the one label frame (docs/formats.md, "The chain of frames"). It is then clipped, applied to the camera's current pose from FK (``goal = FK(q) @ A_cam``),
 kept in the workspace, and solved by IK seeded with the current joints. The gripper value is binarized
 at the per-task threshold. Every refusal says why, and nothing is commanded for it.
 """
@@ -20,10 +21,11 @@ from .kinematics import IKResult, StretchKinematics
 from .safety import SafetyConfig, UnsafeAction, clip_motion, clip_to_workspace, validate_action
 
 
-def action_to_camera_motion(action: np.ndarray, axis_change: str) -> np.ndarray:
-    """``[t, rotvec, ...]`` in the dataset convention -> 4x4 camera motion ``P.T @ A @ P`` (ARKit axes)."""
+def action_to_camera_motion(action: np.ndarray) -> np.ndarray:
+    """``[t, rotvec, ...]`` in the label frame -> 4x4 motion of the camera link, ``P.T @ A @ P`` with
+    ``P_portrait`` (the link is the portrait-file frame)."""
     a = pose.make_transform(pose.rotvec_to_matrix(action[3:6]), action[:3])
-    return pose.change_axes(a, pose.axis_change_matrix(axis_change).T)
+    return pose.change_axes(a, pose.axis_change_matrix(pose.ACTION_AXIS_CHANGE).T)
 
 
 @dataclass(frozen=True)
@@ -46,14 +48,12 @@ class StepPlan:
 @dataclass
 class MotionPlanner:
     kinematics: StretchKinematics
-    axis_change: str  # "landscape" | "portrait": the P of the policy's training data
     gripper_threshold: float
     safety: SafetyConfig = SafetyConfig()
     gripper_open: float = GRIPPER_OPEN
     gripper_closed: float = GRIPPER_CLOSED
 
     def __post_init__(self) -> None:
-        pose.axis_change_matrix(self.axis_change)  # raises on an unknown convention
         if not np.isfinite(self.gripper_threshold):
             raise ValueError(f"gripper threshold must be finite, got {self.gripper_threshold}")
 
@@ -62,7 +62,7 @@ class MotionPlanner:
             a = validate_action(action)
         except UnsafeAction as e:
             return StepPlan(None, None, f"rejected action: {e}")
-        motion = clip_motion(action_to_camera_motion(a, self.axis_change), self.safety)
+        motion = clip_motion(action_to_camera_motion(a), self.safety)
         goal, moved = clip_to_workspace(self.kinematics.camera_pose(joints) @ motion.motion, self.safety)
         clipped = motion.clipped + (("workspace",) if moved else ())
         closed = bool(a[6] < self.gripper_threshold)

@@ -4,8 +4,9 @@ or from the keyboard), and end with one JSON line on stdout.
 Scripted: ``episodes`` episodes, episode j from start ``first_start + j`` (modulo the robot's number of
 starts: the simulator's 10 evaluation starts, the real robot's configured ones); success from
 the sim's predicate, or asked of the operator on the real robot. Interactive (``interactive=true``):
-commands ``home``, ``start [I]``, ``step``, ``run [N]``, ``stop`` (ends a ``run`` between steps), ``status``,
-``quit``, read on a thread so ``stop`` works while the robot runs.
+commands ``home``, ``start [I]``, ``step``, ``run [N]``, ``move X Y Z`` (one camera translation in the label
+frame, metres, through the planner and its limits, no policy: the operator's direction check), ``stop``
+(ends a ``run`` between steps), ``status``, ``quit``, read on a thread so ``stop`` works while the robot runs.
 """
 
 from __future__ import annotations
@@ -74,15 +75,29 @@ def build_robot_and_camera(cfg: dict) -> tuple[Robot, Camera, Callable[[], bool]
     return setup.robot, camera, setup.judge
 
 
+SIM_ROBOT_MODEL = "stretch3"  # sim.stretch is built from Hello Robot's SE3 URDF
+
+
+def robot_model(cfg: dict) -> str:
+    """``robot_model`` (``stretch3`` | ``stretch2``): which URDF and printed mount variant the IK uses."""
+    from hardware.design import DEFAULT_ROBOT, mount_design
+
+    model = str(cfg.get("robot_model") or DEFAULT_ROBOT)
+    mount_design(model)  # raises on an unknown model
+    if str(cfg.get("robot", "sim")) == "sim" and model != SIM_ROBOT_MODEL:
+        raise ValueError(f"robot_model={model}: the simulated Stretch is a Stretch 3 (robot_model={SIM_ROBOT_MODEL})")
+    return model
+
+
 def build_kinematics(cfg: dict) -> StretchKinematics:
-    """IK on the URDF with the phone where ``mount`` (a ``robot-server calibrate-mount`` mount.json) measured
-    it, else at the design's mount pose (``hardware.DOBBE_MOUNT``)."""
-    if not cfg.get("mount"):
-        return StretchKinematics()
+    """IK on the URDF of ``robot_model`` with the phone where ``mount`` (a ``robot-server calibrate-mount``
+    mount.json) measured it, else at that model's printed mount (``hardware.MOUNTS``)."""
     from hardware import IPhoneMount
     from hardware.stretch.urdf import build_urdf
 
-    return StretchKinematics(urdf=build_urdf(IPhoneMount.load(cfg["mount"])))
+    model = robot_model(cfg)
+    mount = IPhoneMount.load(cfg["mount"]) if cfg.get("mount") else None
+    return StretchKinematics(urdf=build_urdf(mount, model))
 
 
 def assemble_session(cfg: dict, acting: ActingPolicy, robot: Robot, camera: Camera, judge: Callable[[], bool] | None,
@@ -91,7 +106,7 @@ def assemble_session(cfg: dict, acting: ActingPolicy, robot: Robot, camera: Came
     kinematics = kinematics if kinematics is not None else build_kinematics(cfg)
     threshold = cfg.get("gripper_threshold")
     threshold = acting.gripper_threshold if threshold is None else float(threshold)
-    planner = MotionPlanner(kinematics, acting.axis_change, threshold, SafetyConfig.from_dict(cfg.get("safety")))
+    planner = MotionPlanner(kinematics, threshold, SafetyConfig.from_dict(cfg.get("safety")))
     loop = ControlLoop(robot, camera, acting, planner, kinematics)
     log_dir = Path(cfg["log_dir"]) if cfg.get("record", True) and cfg.get("log_dir") else None
     return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")))
@@ -182,7 +197,7 @@ def _ask(question: str, stdin: IO[str], stdout: IO[str]) -> str:
 class Console:
     """Keyboard commands for one session; lines are read on a thread so ``stop`` interrupts a ``run``."""
 
-    HELP = "commands: home | start [I] | step | run [N] | stop | status | quit"
+    HELP = "commands: home | start [I] | step | run [N] | move X Y Z | stop | status | quit"
 
     def __init__(self, session: Session, stdin: IO[str], stdout: IO[str]):
         self.session, self.stdin, self.stdout = session, stdin, stdout
@@ -253,6 +268,8 @@ class Console:
             self.episodes += 1
             self.say(f"run: {r.end_reason} after {r.steps} steps ({'success' if r.success else 'no success'})"
                      f"{': ' + r.message if r.message else ''}")  # fmt: skip
+        elif command == "move":
+            self._move([float(v) for v in args])
         elif command == "stop":
             s.robot.hold()
             self.say("holding")
@@ -260,6 +277,25 @@ class Console:
             self.say(f"joints {s.robot.joints().as_dict()}; start {self.start_index}; episodes {self.episodes}")
         else:
             raise ValueError(f"unknown command {command!r}")
+
+    def _move(self, translation: list[float]) -> None:
+        """Plan ``[x, y, z]`` (x right, y toward the tips, z up; gripper open) from the current joints and run it."""
+        if len(translation) != 3:
+            raise ValueError("move takes X Y Z in metres (x right, y toward the tips, z up)")
+        s = self.session
+        before = s.robot.joints()
+        plan = s.loop.planner.plan([*translation, 0.0, 0.0, 0.0, 1.0], before)
+        if not plan.executable:
+            s.robot.hold()
+            self.say(f"move: refused: {plan.reason}")
+            return
+        moved = s.robot.command(plan.targets, timeout=s.loop.safety.move_timeout_s)
+        if not moved.reached:
+            s.robot.hold()
+        start = before.as_dict()
+        deltas = ", ".join(f"{name} {moved.joints.as_dict()[name] - start[name]:+.3f}"
+                           for name in ("base_x", "lift", "arm", "wrist_yaw", "wrist_pitch", "wrist_roll"))  # fmt: skip
+        self.say(f"move: {'reached' if moved.reached else 'NOT reached'}; {deltas}; clipped {list(plan.clipped)}")
 
     def _ask(self, question: str) -> str:
         self.say(question)

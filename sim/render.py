@@ -10,6 +10,11 @@ import mujoco
 import numpy as np
 
 from hardware import pinhole_intrinsics
+from stick_data import pose
+
+# A MuJoCo camera renders an upright image in its own frame (x right, y up, looking along -z): for the phone
+# in landscape that is the landscape-file frame N, which sits at S @ Rz(90) on the camera link S.
+RENDER_IN_CAMERA_LINK = pose.make_transform(pose.LANDSCAPE_FILE_IN_CAMERA_LINK, np.zeros(3))
 
 
 class RenderingUnavailable(RuntimeError):
@@ -78,9 +83,25 @@ def intrinsics(model: mujoco.MjModel, camera: str, width: int, height: int) -> n
 
 
 def camera_to_world(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> np.ndarray:
-    """4x4 pose of a camera; MuJoCo cameras look along -z with y up, as ARKit's camera frame."""
+    """4x4 pose of a MuJoCo camera's own frame (looking along -z, y up in its image)."""
     cid = model.camera(camera).id
     t = np.eye(4)
     t[:3, :3] = data.cam_xmat[cid].reshape(3, 3)
     t[:3, 3] = data.cam_xpos[cid]
     return t
+
+
+def camera_link_to_world(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> np.ndarray:
+    """4x4 pose of the camera link S of a phone camera placed at ``RENDER_IN_CAMERA_LINK`` on it."""
+    return camera_to_world(model, data, camera) @ pose.invert_transform(RENDER_IN_CAMERA_LINK)
+
+
+def portrait_stream_frame(rgb: np.ndarray, depth: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, ...]:
+    """An upright landscape render as Record3D's USB stream sends it: portrait (its frame is the camera link
+    S: the image turned 90 degrees counter-clockwise), with K turned alike. The robot's camera code turns it
+    back clockwise."""
+    h, w = rgb.shape[:2]
+    turned = tuple(np.ascontiguousarray(np.rot90(a, 1)) for a in (rgb, depth))
+    # counter-clockwise: pixel (u, v) -> (v, W - 1 - u)
+    k_portrait = np.array([[k[1, 1], 0.0, k[1, 2]], [0.0, k[0, 0], (w - 1) - k[0, 2]], [0.0, 0.0, 1.0]])
+    return (*turned, k_portrait)

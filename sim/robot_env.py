@@ -21,7 +21,7 @@ from hardware.stretch import GRIPPER_RANGE, MoveResult, StretchJointState, arriv
 from stick_data import pose
 
 from . import tasks
-from .render import RGBDCamera, camera_to_world
+from .render import RENDER_IN_CAMERA_LINK, RGBDCamera, camera_link_to_world
 from .scene import TIMESTEP
 from .stretch import ROOT_BODY, read_joints, set_joint_positions, set_physics_options, set_targets, stretch_spec
 
@@ -48,10 +48,10 @@ def _zero_wrist() -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class Observation:
-    rgb: np.ndarray  # (h, w, 3) uint8 from the wrist iPhone camera, landscape
+    rgb: np.ndarray  # (h, w, 3) uint8 from the wrist iPhone camera, upright landscape
     depth: np.ndarray  # (192, 256) float32 metres
     joints: StretchJointState
-    camera_pose: np.ndarray  # 4x4 camera-to-world (ARKit axes)
+    camera_pose: np.ndarray  # 4x4 camera link S to world (the URDF's camera link)
     time: float  # simulated seconds since reset
 
 
@@ -115,14 +115,17 @@ class StretchEnv:
         return pose.make_transform(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
 
     def camera_pose(self) -> np.ndarray:
-        return camera_to_world(self.model, self.data, PREFIX + "iphone")
+        """The phone's camera link S in the world."""
+        return camera_link_to_world(self.model, self.data, PREFIX + "iphone")
 
     def knock_mount(self, error: np.ndarray) -> None:
-        """Move the phone in its mount by the 4x4 ``error`` in the camera's own frame (the robot's URDF keeps
+        """Move the phone in its mount by the 4x4 ``error`` in its camera link's frame S (the robot's URDF keeps
         the nominal mount, as a real robot's would). Takes effect at the next physics step."""
         cid = self.model.camera(PREFIX + "iphone").id
         w, x, y, z = self.model.cam_quat[cid]
-        moved = pose.make_transform(pose.quat_to_matrix(np.array([x, y, z, w])), self.model.cam_pos[cid]) @ error
+        render = pose.make_transform(pose.quat_to_matrix(np.array([x, y, z, w])), self.model.cam_pos[cid])
+        to_link = pose.invert_transform(RENDER_IN_CAMERA_LINK)
+        moved = render @ to_link @ error @ RENDER_IN_CAMERA_LINK
         qx, qy, qz, qw = pose.matrix_to_quat(moved[:3, :3])
         self.model.cam_pos[cid] = moved[:3, 3]
         self.model.cam_quat[cid] = (qw, qx, qy, qz)

@@ -22,11 +22,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_centre
+from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_pose
 from stick_data import pose
 from stick_data.r3d import R3DWriter
 
-from .render import RGBDCamera, camera_to_world, intrinsics
+from .render import RENDER_IN_CAMERA_LINK, RGBDCamera, camera_link_to_world, intrinsics
 from .scene import MJCFParts, vec
 from .stretch import stretch_spec
 from .stretch.model import GRIPPER_CTRL_RANGE, GRIPPER_RANGE, SERVOS
@@ -57,8 +57,9 @@ def _quat_wxyz(r: np.ndarray) -> str:
 def stick_parts(parts: MJCFParts, start: np.ndarray, fovy: float, mount: IPhoneMount = DOBBE_MOUNT) -> None:
     """Add the Stick's body (pole, palm, phone, camera; fingers come from ``stick_spec``) and its mocap handle
     at ``start`` (W pose). ``fovy``: the iPhone camera's vertical field of view for the render size."""
-    cam = mount.transform()
-    phone_centre = cam @ np.array([*phone_body_centre(), 1.0])  # the phone extends behind the lens
+    link = mount.transform()
+    cam = link @ RENDER_IN_CAMERA_LINK  # renders the upright landscape view
+    body = link @ phone_body_pose()  # the phone lies in landscape behind its lens
     half = [s / 2 for s in IPHONE_SIZE]
     p, q = vec(start[:3, 3]), _quat_wxyz(start[:3, :3])
     parts.worldbody.append(f"""    <body name="stick_target" mocap="true" pos="{p}" quat="{q}"/>
@@ -67,7 +68,7 @@ def stick_parts(parts: MJCFParts, start: np.ndarray, fovy: float, mount: IPhoneM
       <inertial pos="0 0 0.12" mass="0.6" diaginertia="0.004 0.004 0.002"/>
       <geom name="stick_pole" type="capsule" fromto="0 0 -0.5 0 0 0.02" size="0.011" rgba="0.55 0.55 0.58 1" contype="0" conaffinity="0"/>
       <geom name="stick_palm" type="box" pos="{vec(PALM_POS)}" size="{vec(PALM_HALF)}" rgba="0.12 0.12 0.13 1"/>
-      <geom name="phone" type="box" pos="{vec(phone_centre[:3])}" quat="{_quat_wxyz(cam[:3, :3])}" size="{vec(half)}" rgba="0.05 0.05 0.06 1" contype="0" conaffinity="0"/>
+      <geom name="phone" type="box" pos="{vec(body[:3, 3])}" quat="{_quat_wxyz(body[:3, :3])}" size="{vec(half)}" rgba="0.05 0.05 0.06 1" contype="0" conaffinity="0"/>
       <camera name="iphone" pos="{vec(cam[:3, 3])}" quat="{_quat_wxyz(cam[:3, :3])}" fovy="{fovy:.4f}"/>
     </body>""")
     parts.equality.append('    <weld body1="stick_target" body2="stick" relpose="0 0 0 1 0 0 0" solref="0.01 1"/>')
@@ -221,7 +222,8 @@ class StickSim:
         return pose.make_transform(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
 
     def camera_pose(self) -> np.ndarray:
-        return camera_to_world(self.model, self.data, "iphone")
+        """The phone's camera link S in the world (where the robot's URDF puts its camera)."""
+        return camera_link_to_world(self.model, self.data, "iphone")
 
     def step_frame(self) -> None:
         mujoco.mj_step(self.model, self.data, nstep=SUBSTEPS)
@@ -242,8 +244,9 @@ class StickSim:
 
     def play(self, plan: list[Segment], start: np.ndarray, out: str | os.PathLike | None = None,
              orientation: str = "landscape", jpeg_quality: int = 90,
-             depth_faults: np.random.Generator | None = None) -> DemoResult:  # fmt: skip
-        """Run a demonstration; with ``out``, record it to a ``.r3d`` (written only on success)."""
+             depth_faults: np.random.Generator | None = None, keep_failures: bool = False) -> DemoResult:  # fmt: skip
+        """Run a demonstration; with ``out``, record it to a ``.r3d``, written only on success unless
+        ``keep_failures`` (a recording to look at rather than to learn from)."""
         self._faults = depth_faults
         writer = None
         if out is not None:
@@ -257,7 +260,7 @@ class StickSim:
             ok = self.task.success(self.model, self.data)
             path = None
             if writer is not None:
-                if ok:
+                if ok or keep_failures:
                     path = writer.close()
                 else:
                     writer.abort()
@@ -270,12 +273,16 @@ class StickSim:
             raise
 
     def _writer(self, out: Path, orientation: str, jpeg_quality: int) -> R3DWriter:
+        """A file as each app version writes the landscape hold: >= 1.10.1 ``landscape`` (upright frames, poses
+        in N), <= 1.10 ``portrait`` (frames turned counter-clockwise, poses in S)."""
         if self.camera is None:
             raise ValueError("recording needs rendering (render=True)")
+        if orientation not in pose.FILE_FRAME_IN_CAMERA_LINK:
+            raise ValueError(f"orientation must be portrait or landscape, got {orientation!r}")
         w, h = self.rgb_size
         dw, dh = self.depth_size
         k = intrinsics(self.model, "iphone", w, h)
-        if orientation == "portrait":  # the phone held upright stores frames rotated counter-clockwise
+        if orientation == "portrait":
             k = np.array([[k[1, 1], 0, k[1, 2]], [0, k[0, 0], (w - 1) - k[0, 2]], [0, 0, 1.0]])
             w, h, dw, dh = h, w, dh, dw
         return R3DWriter(out, w, h, dw, dh, k, fps=FPS, jpeg_quality=jpeg_quality,
@@ -287,13 +294,7 @@ class StickSim:
             depth, conf = add_depth_faults(depth, self._faults)
         else:
             conf = np.full(depth.shape, 2, np.uint8)
-        c2w = self.camera_pose()
+        c2w = pose.camera_link_to_file_pose(self.camera_pose(), orientation)
         if orientation == "portrait":
             rgb, depth, conf = (np.ascontiguousarray(np.rot90(a, 1)) for a in (rgb, depth, conf))
-            c2w = c2w @ _PORTRAIT_CAMERA
         writer.add_frame(rgb, depth, c2w, confidence=conf, timestamp=i / FPS, gripper=self.gripper_opening())
-
-
-# A portrait phone's ARKit camera frame is the landscape one turned 90 degrees about the optical
-# axis: image x (right) of the upright phone is the landscape image's -y.
-_PORTRAIT_CAMERA = pose.make_transform(np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3))

@@ -4,8 +4,12 @@ Conventions (see docs/formats.md):
 - Quaternions are ``[x, y, z, w]`` (scalar last), as Record3D and scipy's ``as_quat()`` use.
 - Rigid transforms are 4x4 float64 matrices; batches have shape ``(..., 4, 4)``.
 - Rotation vectors are axis * angle (radians).
-- ``P_PORTRAIT`` / ``P_LANDSCAPE`` change ARKit camera axes into the robot camera convention
-  the HoNY labels use: ``rel' = P @ rel @ P.T``.
+- ``P_PORTRAIT`` / ``P_LANDSCAPE`` change the axes of the frame a Record3D file's poses are in (its
+  "file frame") into the label frame the HoNY labels use (x right, y toward the tips, z up):
+  ``rel' = P @ rel @ P.T``.
+- Every camera frame of one phone looks along its -z; they differ by turns about that axis, given here in
+  the portrait-file frame S (the URDF's camera link). docs/formats.md, "The chain of frames", says where
+  each comes from.
 
 Everything is vectorised numpy; no scipy at run time (scipy is the test oracle).
 """
@@ -21,6 +25,25 @@ P_LANDSCAPE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 P_OPTICAL = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 _AXIS_CHANGE = {"portrait": P_PORTRAIT, "landscape": P_LANDSCAPE, "optical": P_OPTICAL}
+
+
+def rotation_about_z(degrees: float) -> np.ndarray:
+    """3x3 right-handed rotation by ``degrees`` about z (exact for multiples of 90)."""
+    c, s = (np.round(f(np.radians(degrees)), 15) for f in (np.cos, np.sin))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+# The phone lies in landscape, lens on its lower edge, screen toward the operator (the original's photos).
+# S: the frame of Record3D <= 1.10's portrait-saved files and of the URDF's camera link (x down, y right).
+# N: the frame of Record3D >= 1.10.1's landscape files and of an upright landscape image (x right, y up).
+# C: ARKit's camera frame for this hold (x along the long side toward the phone's bottom: left; y down).
+LANDSCAPE_FILE_IN_CAMERA_LINK = rotation_about_z(90.0)  # N = S @ Rz(90)
+ARKIT_IN_CAMERA_LINK = rotation_about_z(-90.0)  # C = S @ Rz(-90)
+# The file frame of each app version in S: what the sim Stick writes and what ACTION_AXIS_CHANGE undoes.
+FILE_FRAME_IN_CAMERA_LINK = {"portrait": np.eye(3), "landscape": LANDSCAPE_FILE_IN_CAMERA_LINK}
+# The robot's camera link is S whatever app recorded the training data, so an action (label frame) always
+# goes back through P_portrait (robot-utility-models deploys every checkpoint so).
+ACTION_AXIS_CHANGE = "portrait"
 
 
 def axis_change_matrix(orientation: str) -> np.ndarray:
@@ -166,6 +189,21 @@ def change_axes(t: np.ndarray, p: np.ndarray) -> np.ndarray:
     p4 = np.eye(4)
     p4[:3, :3] = p
     return p4 @ np.asarray(t, dtype=np.float64) @ p4.T
+
+
+def file_pose_to_camera_link(camera_to_world: np.ndarray, orientation: str) -> np.ndarray:
+    """Poses as a Record3D file of ``orientation`` stores them -> the same camera's link frame S, (..., 4, 4)."""
+    try:
+        in_link = FILE_FRAME_IN_CAMERA_LINK[orientation]
+    except KeyError:
+        raise ValueError(f"orientation must be portrait or landscape, got {orientation!r}") from None
+    return np.asarray(camera_to_world, dtype=np.float64) @ make_transform(in_link.T, np.zeros(3))
+
+
+def camera_link_to_file_pose(camera_to_world: np.ndarray, orientation: str) -> np.ndarray:
+    """The camera link's poses (S) -> the poses a Record3D file of ``orientation`` stores, (..., 4, 4)."""
+    in_link = FILE_FRAME_IN_CAMERA_LINK[orientation]
+    return np.asarray(camera_to_world, dtype=np.float64) @ make_transform(in_link, np.zeros(3))
 
 
 def relative_poses(camera_to_world: np.ndarray, orientation: str) -> np.ndarray:

@@ -28,8 +28,9 @@ def run(code: str) -> subprocess.CompletedProcess:
 def test_mount_pose_and_phone_table_need_no_cad_kernel():
     r = run("""
         import hardware, hardware.design, hardware.phones, hardware.cli, hardware.calibration
-        from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, phone_body_centre
-        assert DOBBE_MOUNT.xyz == (0.0, -0.09, 0.047), DOBBE_MOUNT
+        from hardware import DOBBE_MOUNT, IPHONE_SIZE, MOUNTS, IPhoneMount, phone_body_pose
+        assert MOUNTS["stretch2"].xyz == (0.0, -0.09, 0.047), MOUNTS  # the original's camera joint
+        assert DOBBE_MOUNT == MOUNTS["stretch3"], DOBBE_MOUNT
         assert "build123d" not in sys.modules and "trimesh" not in sys.modules
         print("ok", len(hardware.phones.PHONES))
     """)

@@ -159,7 +159,7 @@ def test_the_run_stop_ends_the_episode_holds_and_nothing_resumes(stretch, tmp_pa
     kin = StretchKinematics()
     assert stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 10.0).reached
     fake = stretch.robot
-    loop = ControlLoop(stretch, ReplayCamera(rec.path), StillPolicy(), MotionPlanner(kin, "landscape", 0.5), kin)
+    loop = ControlLoop(stretch, ReplayCamera(rec.path), StillPolicy(), MotionPlanner(kin, 0.5), kin)
     step = loop.step
 
     def step_then_runstop(i, recorder=None):
@@ -212,7 +212,7 @@ def test_the_loop_drives_the_stretch_backend_from_a_replayed_recording(stretch, 
     rec = synthetic.make_recording(tmp_path / "r.r3d", n_frames=3)
     kin = StretchKinematics()
     assert stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 10.0).reached
-    loop = ControlLoop(stretch, ReplayCamera(rec.path), StillPolicy(), MotionPlanner(kin, "landscape", 0.5), kin)
+    loop = ControlLoop(stretch, ReplayCamera(rec.path), StillPolicy(), MotionPlanner(kin, 0.5), kin)
     before = kin.camera_pose(stretch.joints())
     result = loop.run_episode(0)
     assert result.end_reason == "camera_lost" and result.steps == 3  # the recording ends: the robot holds
@@ -313,7 +313,7 @@ def test_a_phone_unplugged_mid_episode_ends_it_and_the_robot_holds(stretch, phon
     camera, stream = phone
     kin = StretchKinematics()
     assert stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 10.0).reached
-    loop = ControlLoop(stretch, camera, StillPolicy(), MotionPlanner(kin, "landscape", 0.5), kin)
+    loop = ControlLoop(stretch, camera, StillPolicy(), MotionPlanner(kin, 0.5), kin)
     step = loop.step
     frame = (np.zeros((480, 640, 3), np.uint8), np.ones((192, 256), np.float32))
 
@@ -492,3 +492,32 @@ def test_stop_interrupts_a_run(checkpoint, tmp_path):
     session.close()
     assert "run: stopped after 2 steps" in write.getvalue()
     assert threading.active_count() >= 1
+
+
+def test_move_checks_the_directions_on_the_robot(checkpoint, tmp_path):
+    """The operator's direction check (docs/real-robot.md): 3 cm toward the tips, then 3 cm up, moves the
+    camera that far along its view, then toward the top of its image, on the simulated Stretch 3."""
+    from robot_server.runner import Console, build_session
+
+    cfg = {"policy": str(checkpoint), "robot": "sim", "task": "drawer_open", "rgb_size": [160, 120],
+           "log_dir": None, "record": False}  # fmt: skip
+    session = build_session(cfg)
+    env = session.robot.env
+    out = io.StringIO()
+    console = Console(session, io.StringIO(), out)
+    try:
+        console._do("start", ["0"])
+        before = env.camera_pose()
+        console._do("move", ["0", "0.03", "0"])
+        forward = env.camera_pose()
+        console._do("move", ["0", "0", "0.03"])
+        up = env.camera_pose()
+        with pytest.raises(ValueError, match="move takes X Y Z"):
+            console._do("move", ["0", "0"])
+    finally:
+        session.close()
+    view = -before[:3, 2]  # the camera looks along its -z
+    np.testing.assert_allclose(forward[:3, 3] - before[:3, 3], 0.03 * view, atol=2e-3)
+    image_up = -before[:3, 0]  # the camera link's x points down the image
+    np.testing.assert_allclose(up[:3, 3] - forward[:3, 3], 0.03 * image_up, atol=2e-3)
+    assert out.getvalue().count("move: reached") == 2

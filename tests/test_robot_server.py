@@ -26,7 +26,7 @@ from sim.stick import StickSim
 from stick_data import pose
 from stick_data.r3d import R3DReader
 
-P = pose.axis_change_matrix("landscape")
+P = pose.axis_change_matrix(pose.ACTION_AXIS_CHANGE)  # the camera link is the portrait-file frame
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def dataset_action(camera_motion: np.ndarray, gripper: float = 1.0) -> np.ndarra
 
 
 def make_loop(env, kin, policy, safety: SafetyConfig | None = None, camera=None):
-    planner = MotionPlanner(kin, policy.axis_change, policy.gripper_threshold, safety or SafetyConfig())
+    planner = MotionPlanner(kin, policy.gripper_threshold, safety or SafetyConfig())
     return ControlLoop(SimRobot(env), camera or SimCamera(env), policy, planner, kin)
 
 
@@ -77,7 +77,7 @@ def test_an_action_moves_the_simulated_camera_by_the_motion_it_names(kin):
     """On the door task, whose starts keep every wrist joint off its limits (the drawer's horizontal handle
     puts the roll at the original's -90 degree limit, where half of the roll rotations are clipped)."""
     rng = np.random.default_rng(0)
-    planner = MotionPlanner(kin, "landscape", 0.5)
+    planner = MotionPlanner(kin, 0.5)
     env = StretchEnv("door_open", seed=0, render=False)
     robot = SimRobot(env)
     for trial in range(6):
@@ -100,7 +100,7 @@ def test_demos_replay_open_loop_on_the_simulated_stretch(task_name, kin, tmp_pat
     through the planner (P.T conversion, IK), solve the task. The 5 cm clip is for learned policies; the
     scripted expert moves up to ~10 cm per 8 frames, so the replay allows 15 cm."""
     task = tasks.make(task_name, seed=0)
-    planner = MotionPlanner(kin, "landscape", 0.5, SafetyConfig(max_translation_m=0.15))
+    planner = MotionPlanner(kin, 0.5, SafetyConfig(max_translation_m=0.15))
     rng = np.random.default_rng(1)
     starts = task.stick_starts()[::6]  # 5 of the 25 grid cells, spread over the grid
     solved = 0
@@ -115,7 +115,8 @@ def test_demos_replay_open_loop_on_the_simulated_stretch(task_name, kin, tmp_pat
                 c2w = r.metadata.camera_to_world()
             gripper = np.asarray(json.loads(zipfile.ZipFile(tmp_path / f"{n}.r3d").read("metadata"))["gripper"])
             rel = pose.relative_poses(c2w, "landscape")  # what the converter stores
-            first = kin.ik(pose.invert_transform(robot_env.base_pose) @ c2w[0], robot_env.wrist)
+            link = pose.file_pose_to_camera_link(c2w[0], "landscape")  # the file frame N -> the camera link
+            first = kin.ik(pose.invert_transform(robot_env.base_pose) @ link, robot_env.wrist)
             assert first.converged
             robot_env.reset(joints=first.state)
             for i in range(0, len(rel) - 8, 8):
@@ -171,16 +172,14 @@ def test_goals_stay_inside_the_workspace_box(env, kin):
 
 def test_unreachable_goals_are_refused_without_moving(env, kin):
     env.reset(0)
-    planner = MotionPlanner(kin, "landscape", 0.5, SafetyConfig(max_translation_m=0.5))
+    planner = MotionPlanner(kin, 0.5, SafetyConfig(max_translation_m=0.5))
     at_reach = StretchJointState(**{**env.joints().as_dict(), "arm": 0.52})  # fully extended
     reach = pose.make_transform(np.eye(3), [0.0, 0.0, -0.3])  # 30 cm further along the view axis
     plan = planner.plan(dataset_action(reach), at_reach)
     assert not plan.executable and plan.reason.startswith("unreachable") and plan.ik.position_error_m > 0.1
     before = env.joints()
     loop = make_loop(env, kin, ScriptedPolicy(dataset_action(reach)), SafetyConfig(max_translation_m=0.5))
-    loop.planner = MotionPlanner(
-        kin, "landscape", 0.5, SafetyConfig(max_translation_m=0.5, max_ik_position_error_m=1e-4)
-    )
+    loop.planner = MotionPlanner(kin, 0.5, SafetyConfig(max_translation_m=0.5, max_ik_position_error_m=1e-4))
     record = loop.step(0)  # IK can follow only part of a 30 cm reach (its trust region): refused at this tolerance
     assert not record.executed and record.reason.startswith("unreachable")
     assert env.joints().arm == pytest.approx(before.arm, abs=1e-3) and within_limits(kin, env.joints())
@@ -190,7 +189,7 @@ def test_gripper_is_binarized_at_the_threshold(env, kin):
     env.reset(0)
     still = np.eye(4)
     for value, threshold, closed in ((0.3, 0.5, True), (0.7, 0.5, False), (0.7, 0.8, True)):
-        plan = MotionPlanner(kin, "landscape", threshold).plan(dataset_action(still, value), env.joints())
+        plan = MotionPlanner(kin, threshold).plan(dataset_action(still, value), env.joints())
         assert plan.gripper_closed is closed
         assert plan.targets["gripper"] == (-0.1 if closed else 0.3)
 

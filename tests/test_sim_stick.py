@@ -22,6 +22,7 @@ from stick_data.trajectory import Trajectory
 
 SMALL = (160, 120)  # rendering cost grows with pixels; conventions do not depend on size
 RENDERED_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # MuJoCo draws groups 0-2; the SG3 collision boxes are in 3
+RZ90 = pose.make_transform(pose.rotation_about_z(90.0), np.zeros(3))
 
 
 @pytest.mark.parametrize("name", tasks.names())
@@ -58,7 +59,8 @@ def test_recording_reads_back_with_the_simulated_camera_poses(recorded):
         md = r.metadata
         assert len(r) == res.frames and md.orientation == "landscape"
         assert (md.width, md.height, md.depth_width, md.depth_height) == (*SMALL, 256, 192)
-        np.testing.assert_allclose(md.camera_to_world(), res.camera_poses, atol=1e-5)
+        # today's app writes landscape files with poses in N = S @ Rz(90), the camera link S turned
+        np.testing.assert_allclose(md.camera_to_world(), res.camera_poses @ RZ90, atol=1e-5)
         assert md.fps == 30.0 and md.timestamps[1] == pytest.approx(1 / 30)
         assert md.gripper[0] == pytest.approx(1.0, abs=1e-3) and md.gripper.min() < 0.2  # it closed
         f = 0.5 * SMALL[0] / np.tan(np.deg2rad(IPHONE_HFOV_DEG) / 2)  # 67 degrees across the long side
@@ -97,8 +99,8 @@ def test_depth_matches_ray_casting_through_the_intrinsics():
 def test_motion_appears_in_labels_as_p_m_pt_for_both_orientations(recorded, tmp_path):
     task, results = recorded
     poses = results["landscape"].camera_poses
-    motion = pose.invert_transform(poses[0]) @ poses  # known camera motion M_i in the sim
-    p = pose.P_LANDSCAPE
+    motion = pose.invert_transform(poses[0]) @ poses  # known motion M_i of the camera link S in the sim
+    p = pose.P_PORTRAIT  # S is the old app's file frame: both app versions' labels are P_portrait M P_portrait.T
     expected = np.stack([pose.change_axes(mi, p) for mi in motion])
     paths = [results[o].path for o in ("landscape", "portrait")]
     converted = convert_batch(paths, ConvertOptions(out=tmp_path, task="T", home="H", env="E",

@@ -7,7 +7,8 @@ robot: sim              # robot_server.registry: sim (the MuJoCo Stretch of `sim
 camera: auto            # auto (sim: the wrist render, stretch: record3d) | sim | record3d | replay (camera_file)
 camera_file: null       # the .r3d played back when camera=replay
 camera_device: 0        # record3d: index of the connected iPhone
-mount: null             # the phone's measured pose: mount.json from `robot-server calibrate-mount`; null: the design's
+robot_model: stretch3   # stretch3 (SG3 + D405; the simulated Stretch) | stretch2 (Dex Wrist, standard gripper): URDF and mount variant
+mount: null             # the phone's measured pose: mount.json from `robot-server calibrate-mount`; null: the variant's design
 task: drawer_open       # sim task (sim-stick tasks lists them); with the real robot: a label for the logs
 seed: null              # sim scene seed; null: the scene the policy's demonstrations were recorded in
 episodes: 10            # cycling through the robot's starts (sim: sim.robot_env.EVAL_STARTS; stretch: start_offsets)

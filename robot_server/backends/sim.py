@@ -2,8 +2,10 @@
 (``camera=sim``). The one robot_server module that imports the simulator, and only when the registry
 picks one of these types.
 
-Frames are rendered on request, so a sim frame is never stale; commands step the physics until the
-joints arrive (``StretchEnv.command``), which is the synchronous move the loop waits for.
+Frames are rendered on request, so a sim frame is never stale; they leave the simulated phone as Record3D's
+USB stream sends them (portrait, ``sim.render.portrait_stream_frame``) and are turned by the record3d
+camera's own code (``cameras.record3d.stream_to_training``). Commands step the physics until the joints
+arrive (``StretchEnv.command``), which is the synchronous move the loop waits for.
 """
 
 from __future__ import annotations
@@ -14,10 +16,11 @@ import time
 import numpy as np
 
 from hardware.stretch import MoveResult, StretchJointState
-from sim.render import intrinsics
+from sim.render import intrinsics, portrait_stream_frame
 from sim.robot_env import EVAL_STARTS, StretchEnv
 from sim.stick import add_depth_faults, reflective_depth
 
+from ..cameras.record3d import stream_to_training
 from ..interfaces import CameraFrame, CameraLost
 from ..registry import RobotSetup
 
@@ -127,7 +130,7 @@ class SimCamera:
             depth = add_depth_faults(depth, self.rng)[0]
         elif self.depth_faults == "reflective":
             depth = reflective_depth(depth, self.rng)
-        return CameraFrame(rgb, depth, time.monotonic(), self.k)
+        return stream_to_training(*portrait_stream_frame(rgb, depth, self.k), time.monotonic())
 
     def close(self) -> None:
         pass

@@ -14,9 +14,12 @@ What the library does, and what this camera does about it:
 - ``get_device_type()`` is 0 for the front TrueDepth camera (the official demo mirrors those frames) and 1
   for the back LiDAR camera. Dobb-E's phone looks forward through the back camera, so TrueDepth is refused.
 
-Frames are turned into the training orientation exactly as ``stick_data`` turns recordings: portrait phones
-rotated 90 degrees clockwise (RGB, depth and K alike, with the ``stick_data.image`` functions the recording
-reader uses); any depth size is kept (``policy.preprocess`` resizes it as the converter did).
+The USB stream sends portrait frames (720x960 RGB; Record3D's author in marek-simonik/record3d#25) in the
+frame of the old app's portrait files, the camera link S. They are turned into the training orientation
+exactly as ``stick_data`` turns portrait recordings: 90 degrees clockwise (RGB, depth and K alike, with the
+``stick_data.image`` functions the recording reader uses; ``stream_to_training``), after which the grabber's
+tips come up from the bottom centre as in HoNY; any depth size is kept (``policy.preprocess`` resizes it as
+the converter did).
 """
 
 from __future__ import annotations
@@ -33,6 +36,15 @@ from ..interfaces import CameraFrame, CameraLost, hardware_module
 
 DEVICE_TYPE_TRUEDEPTH, DEVICE_TYPE_LIDAR = 0, 1  # record3d's demo: DEVICE_TYPE__TRUEDEPTH / DEVICE_TYPE__LIDAR
 INSTALL = "the record3d package (pip install record3d) and the Record3D app streaming over USB"
+
+
+def stream_to_training(rgb: np.ndarray, depth: np.ndarray, k: np.ndarray | None, stamp: float) -> CameraFrame:
+    """A streamed frame in the training orientation: portrait frames turned 90 degrees clockwise, K alike."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or depth.ndim != 2:
+        raise CameraLost(f"unexpected stream shapes rgb {rgb.shape}, depth {depth.shape}")
+    portrait = rgb.shape[0] > rgb.shape[1]
+    k = to_landscape_intrinsics(k, rgb.shape[0], portrait) if k is not None else None
+    return CameraFrame(to_landscape_rgb(rgb, portrait), to_landscape_plane(depth, portrait), stamp, k)
 
 
 def make_camera(cfg: dict, setup: object) -> Record3DCamera:
@@ -123,20 +135,11 @@ class Record3DCamera:
                 raise CameraLost(f"bad frame from the iPhone: {error}")
             if frame is not None and frame.stamp > self._served:
                 self._served = frame.stamp
-                return self._landscape(frame)
+                return stream_to_training(frame.rgb, frame.depth, frame.k, frame.stamp)
             left = deadline - time.monotonic()
             if left <= 0 or not self._event.wait(left):
                 raise CameraLost(f"no frame from the iPhone for {timeout:.2f} s")
             self._event.clear()
-
-    @staticmethod
-    def _landscape(frame: _Frame) -> CameraFrame:
-        rgb, depth = frame.rgb, frame.depth
-        if rgb.ndim != 3 or rgb.shape[2] != 3 or depth.ndim != 2:
-            raise CameraLost(f"unexpected stream shapes rgb {rgb.shape}, depth {depth.shape}")
-        portrait = rgb.shape[0] > rgb.shape[1]
-        k = to_landscape_intrinsics(frame.k, rgb.shape[0], portrait) if frame.k is not None else None
-        return CameraFrame(to_landscape_rgb(rgb, portrait), to_landscape_plane(depth, portrait), frame.stamp, k)
 
     def close(self) -> None:
         self.stream.disconnect()

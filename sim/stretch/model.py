@@ -17,7 +17,7 @@ from itertools import pairwise
 import mujoco
 import numpy as np
 
-from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_centre
+from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_pose
 from hardware.stretch import (
     ARM_JOINTS,
     BASE_X_RANGE,
@@ -29,7 +29,7 @@ from hardware.stretch import (
     command_values,
 )
 from hardware.stretch.urdf import urdf_path
-from sim.render import camera_to_world
+from sim.render import RENDER_IN_CAMERA_LINK, camera_link_to_world
 
 ROOT_BODY = "stretch_base"
 CAMERA = "iphone"
@@ -60,8 +60,8 @@ NO_COLLISION_LINKS = (
     "link_aruco_fingertip_right",
     "link_aruco_fingertip_left",
 )
-# The SE3 gripper's D405 camera sits where Dobb-E mounts the iPhone (it would fill the phone's view).
-REMOVED_LINKS = ("gripper_camera_link", "link_aruco_d405")
+# Nothing is removed: the Stretch 3 mount variant (hardware.design) keeps the SG3's D405 out of the phone's view.
+REMOVED_LINKS: tuple[str, ...] = ()
 CONVEX_MESH_LINKS = ("link_gripper_s3_body",)  # its 46-vertex hull is kept; other collision meshes become boxes
 BASE_CLEARANCE = 0.015  # lift the base's collision box off the floor: the base slides, so floor contact would brake it
 FINGERTIP_FRICTION = (1.5, 0.02, 0.0001)  # sliding, torsional, rolling; a grasped handle must not slip
@@ -216,20 +216,26 @@ def _add_actuators(spec: mujoco.MjSpec) -> None:
             spec.joint(joint).damping = [servo.damping, 0.0, 0.0]  # linear term; the rest is polynomial
 
 
+def _quat(r: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.asarray(r, dtype=np.float64).flatten())
+    return q
+
+
 def _add_iphone(spec: mujoco.MjSpec, mount: IPhoneMount, fovy: float) -> None:
-    """The camera at exactly the mount frame (ARKit camera = MuJoCo camera axes) and the phone behind it."""
+    """A frame at the mount's camera link S; in it, the camera turned to render the upright landscape view
+    (``RENDER_IN_CAMERA_LINK``) and the phone's body lying in landscape behind the lens."""
     link = spec.body(mount.parent_link)
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, mount.rotation().flatten())
-    frame = link.add_frame(pos=list(mount.xyz), quat=quat)
-    frame.add_camera(name=CAMERA, fovy=fovy)
+    frame = link.add_frame(pos=list(mount.xyz), quat=_quat(mount.rotation()))
+    frame.add_camera(name=CAMERA, fovy=fovy, quat=_quat(RENDER_IN_CAMERA_LINK[:3, :3]))
     length, width, thickness = IPHONE_SIZE
-    centre = list(phone_body_centre())
+    body = phone_body_pose()
     frame.add_geom(
         name="iphone_body",
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[length / 2, width / 2, thickness / 2],
-        pos=centre,
+        pos=body[:3, 3],
+        quat=_quat(body[:3, :3]),
         rgba=[0.12, 0.12, 0.14, 1.0],
         contype=0,
         conaffinity=0,
@@ -329,5 +335,5 @@ def set_joint_positions(
 
 
 def camera_pose(model: mujoco.MjModel, data: mujoco.MjData, name: str = CAMERA) -> np.ndarray:
-    """4x4 camera-to-world pose of camera ``name`` (ARKit axes: x right, y up, looking along -z)."""
-    return camera_to_world(model, data, name)
+    """4x4 camera-to-world pose of the camera link S of iPhone camera ``name`` (the URDF's camera link)."""
+    return camera_link_to_world(model, data, name)
