@@ -89,9 +89,10 @@ class Robot(Protocol):
         """How many episode starts the robot knows (``start(i)`` takes ``i`` modulo this)."""
         ...
 
-    def start(self, i: int) -> None:
+    def start(self, i: int) -> MoveResult:
         """Go to episode start i: the simulator's evaluation start i (and the scene reset), or on the real
-        robot the home pose offset by the configured start i (lateral via the base, height via the lift)."""
+        robot the home pose offset by the configured start i (lateral via the base, height via the lift).
+        The move's result says whether it got there; an episode does not begin from anywhere else."""
         ...
 
     def close(self) -> None: ...

@@ -3,7 +3,9 @@ command -> wait until the move completes -> next.
 
 Preprocessing happens inside ``policy.act`` (``policy.preprocess``, the training function). Any step
 that cannot be executed safely holds the robot: a lost or stale camera ends the episode, a refused
-action or an unavailable policy is skipped, and ``max_rejected_in_a_row`` of those end it too.
+action or an unavailable policy is skipped, and ``max_rejected_in_a_row`` of those end it too; a commanded
+move that does not arrive holds the robot, and ``max_blocked_in_a_row`` of those in a row end the episode as
+``blocked``, naming the joints that did not arrive.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ class EpisodeResult:
     start: int
     success: bool
     steps: int
-    end_reason: str  # success | max_steps | camera_lost | stale_frame | robot_stopped | rejected | stopped
+    end_reason: str  # success | max_steps | camera_lost | stale_frame | robot_stopped | rejected | blocked | stopped
     seconds: float  # wall clock
     records: list[StepRecord] = field(default_factory=list)
     camera_path: list[list[float]] = field(default_factory=list)  # camera positions, root frame
@@ -71,6 +73,14 @@ class EpisodeResult:
             "message": self.message, "seconds": round(self.seconds, 3), "executed": sum(r.executed for r in self.records),
             "median_compute_ms": round(1000 * float(np.median(compute)), 2) if compute else None,
         }  # fmt: skip
+
+
+def blocked_message(record: StepRecord, moves: int) -> str:
+    joints = ", ".join(record.pending) or "a joint"
+    return (
+        f"{joints} did not arrive on {moves} commanded moves in a row (pressing against something, or "
+        "held back): the robot holds"
+    )
 
 
 class ControlLoop:
@@ -141,7 +151,7 @@ class ControlLoop:
         limit = min(max_steps or self.safety.max_steps, self.safety.max_steps)
         t0 = time.perf_counter()
         result = EpisodeResult(start, False, 0, "max_steps", 0.0)
-        rejected = 0
+        rejected, blocked = 0, 0
         try:
             try:
                 result.camera_path.append(self.kinematics.camera_pose(self.robot.joints())[:3, 3].tolist())
@@ -167,12 +177,17 @@ class ControlLoop:
                 after = StretchJointState(**record.joints_after)  # as read at the end of the step
                 result.camera_path.append(self.kinematics.camera_pose(after)[:3, 3].tolist())
                 rejected = 0 if record.executed else rejected + 1
+                blocked = blocked + 1 if record.reached is False else 0
                 if success is not None and success():
                     result.success, result.end_reason = True, "success"
                     break
                 if rejected >= self.safety.max_rejected_in_a_row:
                     result.end_reason = "rejected"
                     self.robot.hold()
+                    break
+                if blocked >= self.safety.max_blocked_in_a_row:
+                    self.robot.hold()
+                    result.end_reason, result.message = "blocked", blocked_message(record, blocked)
                     break
         except BaseException:  # an error (or Ctrl-C) mid-episode: stop the robot, drop the half-written log
             self.robot.hold()

@@ -20,8 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
+from stick_data.atomic import write_bytes_atomic
+
 from .episode_log import EpisodeRecorder
-from .interfaces import Camera, Robot, RobotStopped
+from .interfaces import Camera, CameraLost, Robot, RobotStopped
 from .kinematics import StretchKinematics
 from .loop import ActingPolicy, ControlLoop, EpisodeResult
 from .planner import MotionPlanner
@@ -124,10 +126,15 @@ def run_one(session: Session, start: int, number: int, ask: Callable[[str], str]
             max_steps: int | None = None) -> EpisodeResult:  # fmt: skip
     if go_to_start:
         try:
-            session.robot.start(start)
+            moved = session.robot.start(start)
         except RobotStopped as e:  # e.g. the run-stop is on: no episode, nothing logged, nobody asked
             session.robot.hold()
             return EpisodeResult(start, False, 0, "robot_stopped", 0.0, message=str(e))
+        if not moved.reached:  # an episode from the wrong pose says nothing about the policy: not begun
+            session.robot.hold()
+            return EpisodeResult(start, False, 0, "start_failed", moved.seconds,
+                                 message=f"start {start} not reached ({', '.join(moved.pending) or 'a joint'} did "
+                                 "not arrive): the robot holds and the episode did not begin")  # fmt: skip
     recorder = EpisodeRecorder(session.log_dir, f"episode_{number:03d}") if session.log_dir else None
     result = session.loop.run_episode(
         start, success=session.judge, max_steps=max_steps, recorder=recorder, should_stop=should_stop
@@ -140,15 +147,43 @@ def run_one(session: Session, start: int, number: int, ask: Callable[[str], str]
     return result
 
 
-def summarize(task: str, robot: str, results: list[EpisodeResult], log_dir: Path | None) -> dict:
+# Episodes that never gave the policy its chance: they are reported, not counted in the success rate.
+NOT_THE_POLICYS = ("start_failed",)
+
+
+RUN_FILE = "run.json"  # in log_dir, written before the first episode: what ran, even when the run dies
+
+
+def policy_record(acting: ActingPolicy) -> dict:
+    """What computed the actions: a loaded policy's ``provenance()`` (backend, precision, its ``policy-quantize``
+    report, the checkpoint's SHA-256); for a remote policy the server, whose backend this robot cannot see."""
+    provenance = getattr(acting, "provenance", None)
+    if provenance is not None:
+        return provenance()
+    where = f"{getattr(acting, 'host', '?')}:{getattr(acting, 'port', '?')}"
+    return {"backend": None, "precision": None, "precision_report": None, "checkpoint_sha256": None, "remote": where}
+
+
+def write_run_file(log_dir: Path, cfg: dict, acting: ActingPolicy) -> dict:
+    """``log_dir/run.json``: the task, the robot, the checkpoint and ``policy_record``; returns what it wrote."""
+    run = {"task": str(cfg.get("task", "task")), "robot": str(cfg.get("robot", "sim")), "checkpoint": cfg.get("policy"),
+           "policy": policy_record(acting)}  # fmt: skip
+    log_dir.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(log_dir / RUN_FILE, (json.dumps(run, indent=1) + "\n").encode())
+    return run
+
+
+def summarize(task: str, robot: str, results: list[EpisodeResult], log_dir: Path | None,
+              policy: dict | None = None) -> dict:  # fmt: skip
     successes = sum(r.success for r in results)
+    judged = [r for r in results if r.end_reason not in NOT_THE_POLICYS]
     compute = [m for m in (r.summary()["median_compute_ms"] for r in results) if m is not None]
     return {
         "task": task, "robot": robot, "episodes": len(results), "successes": successes,
-        "success_rate": successes / len(results) if results else 0.0,
+        "judged_episodes": len(judged), "success_rate": successes / len(judged) if judged else 0.0,
         "steps": [r.steps for r in results], "end_reasons": [r.end_reason for r in results],
         "median_compute_ms": round(sorted(compute)[len(compute) // 2], 2) if compute else None,
-        "log_dir": str(log_dir) if log_dir else None,
+        "log_dir": str(log_dir) if log_dir else None, "policy": policy,
     }  # fmt: skip
 
 
@@ -162,6 +197,8 @@ def table(results: list[EpisodeResult]) -> str:
 def run(cfg: dict, stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> dict:
     stdin, stdout = stdin or sys.stdin, stdout or sys.stdout
     session = build_session(cfg)
+    if session.log_dir is not None:
+        write_run_file(session.log_dir, cfg, session.policy)
     results: list[EpisodeResult] = []
     try:
         if cfg.get("interactive"):
@@ -176,12 +213,13 @@ def run(cfg: dict, stdin: IO[str] | None = None, stdout: IO[str] | None = None) 
                 print(f"episode {j + 1}: start {start}: {'success' if r.success else 'failure'} ({r.end_reason}) "
                       f"after {r.steps} steps, {r.seconds:.1f} s{': ' + r.message if r.message else ''}",
                       file=sys.stderr, flush=True)  # fmt: skip
-                if r.end_reason == "robot_stopped":
-                    print("robot-server: the robot stopped; no further episodes", file=sys.stderr, flush=True)
+                if r.end_reason in ("robot_stopped", "start_failed"):
+                    print(f"robot-server: {r.message or 'the robot stopped'}; no further episodes", file=sys.stderr,
+                          flush=True)  # fmt: skip
                     break
     finally:
         session.close()
-    summary = summarize(session.task, cfg.get("robot", "sim"), results, session.log_dir)
+    summary = summarize(session.task, cfg.get("robot", "sim"), results, session.log_dir, policy_record(session.policy))
     if session.log_dir is not None:
         (session.log_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     print(table(results), file=stdout)
@@ -247,6 +285,9 @@ class Console:
             except RobotStopped as e:
                 self.session.robot.hold()
                 self.say(f"{words[0]}: the robot stopped: {e}")
+            except CameraLost as e:  # one stale or missing frame ends the step, not the session
+                self.session.robot.hold()
+                self.say(f"{words[0]}: no fresh frame ({e}); the robot holds. Check the phone, then try again")
 
     def _do(self, command: str, args: list[str]) -> None:
         s = self.session
@@ -254,8 +295,12 @@ class Console:
             self.say(f"home: {'reached' if s.robot.home(timeout=15.0).reached else 'NOT reached'}")
         elif command == "start":
             self.start_index = int(args[0]) % s.robot.num_starts if args else self.start_index
-            s.robot.start(self.start_index)
-            self.say(f"at start {self.start_index}")
+            moved = s.robot.start(self.start_index)
+            if moved.reached:
+                self.say(f"at start {self.start_index}")
+            else:
+                s.robot.hold()
+                self.say(f"start {self.start_index} NOT reached ({', '.join(moved.pending)} did not arrive); holding")
         elif command == "step":
             record = s.loop.step(0)
             self.say(f"step: {record.reason}; clipped {list(record.clipped)}; gripper "

@@ -38,6 +38,9 @@ class SafetyConfig:
     max_ik_position_error_m: float = 0.01  # an IK solution further than this from the goal is refused
     max_ik_rotation_error_deg: float = 5.0
     max_rejected_in_a_row: int = 3  # refused steps in a row (bad action, unreachable, no policy): stop
+    # commanded moves in a row that do not arrive within move_timeout_s (the gripper pressing into the counter,
+    # a joint held by something): the episode ends as `blocked`, holding, at most 3 x 5 s after it began
+    max_blocked_in_a_row: int = 3
     move_timeout_s: float = 5.0  # a move that has not arrived by then is reported (and the robot held)
 
     def __post_init__(self) -> None:

@@ -138,18 +138,21 @@ class StretchEnv:
 
     def command(self, targets: StretchJointState | dict[str, float], timeout: float = 5.0) -> MoveResult:
         """Set joint targets and step until every commanded joint is within tolerance and still
-        (the gripper: until it stops, since a grasped object stops it short), or ``timeout``."""
+        (the gripper: until it stops, since a grasped object stops it short), or ``timeout``; a move that
+        times out names the joints still pending, as the real backend's does."""
         goal = targets.as_dict() if isinstance(targets, StretchJointState) else dict(targets)
         set_targets(self.model, self.data, goal, PREFIX)
         t_start = self.data.time
         previous = self.joints().as_dict()
+        pending = tuple(goal)
         while self.data.time - t_start < timeout:
             mujoco.mj_step(self.model, self.data, nstep=20)
             now = self.joints().as_dict()
-            if all(arrived(name, value, now[name], previous[name]) for name, value in goal.items()):
+            pending = tuple(name for name, value in goal.items() if not arrived(name, value, now[name], previous[name]))
+            if not pending:
                 return MoveResult(True, self.data.time - t_start, self.joints())
             previous = now
-        return MoveResult(False, self.data.time - t_start, self.joints())
+        return MoveResult(False, self.data.time - t_start, self.joints(), pending)
 
     def success(self) -> bool:
         return self.task.success(self.model, self.data)

@@ -58,6 +58,8 @@ def test_commands_reach_their_targets_and_report_it(env):
     assert closed.reached and closed.joints.gripper < 0.02
     unreachable = env.command({"lift": 5.0}, timeout=0.5)  # beyond the mast: clamped, never reached
     assert not unreachable.reached and unreachable.seconds == pytest.approx(0.5, abs=0.05)
+    assert unreachable.pending == ("lift",)  # named, as the real backend names them
+    assert result.pending == () and closed.pending == ()
 
 
 def test_observation_and_determinism(env):

@@ -27,6 +27,7 @@ from robot_server.interfaces import CameraLost, RobotStopped
 from robot_server.kinematics import StretchKinematics
 from robot_server.loop import ControlLoop
 from robot_server.planner import MotionPlanner
+from robot_server.safety import SafetyConfig
 from stick_data import synthetic
 from stick_data.image import to_landscape_rgb
 
@@ -194,6 +195,49 @@ def test_a_home_outside_the_wrist_limits_is_refused_before_the_robot_moves(joint
         make_robot({"stretch": {"home": {"lift": 0.8, "arm": 0.05, joint: value}}})
 
 
+@pytest.mark.parametrize("section, message", [
+    ({"hom": {"lift": 0.8}}, r"stretch: unknown key\(s\) \['hom'\]"),
+    ({"home": {"lfit": 0.8}}, r"stretch.home: unknown key\(s\) \['lfit'\]"),
+    ({"tolerance": {"position": 0.01}}, r"stretch.tolerance: unknown key\(s\) \['position'\]"),
+    ({"home": {"lift": 1.3}}, r"stretch.home.lift = 1.3 m is outside its travel \[0, 1.1\]"),
+    ({"home": {"arm": 0.6}}, r"stretch.home.arm = 0.6 m is outside its travel \[0, 0.52\]"),
+    ({"home": {"lift": 0.8}, "start_offsets": [[0.0, 0.0], [0.0, 0.4]]}, r"stretch.start_offsets\[1\] puts the lift at 1.2 m"),
+])  # fmt: skip
+def test_a_misspelt_or_impossible_stretch_setting_is_refused_naming_it(section, message):
+    from robot_server.backends.stretch import make_robot
+
+    with pytest.raises(ValueError, match=message):
+        make_robot({"stretch": section})
+
+
+def test_the_lift_and_arm_travel_are_hello_robots(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from hardware.stretch import ARM_JOINTS, ARM_RANGE, LIFT_RANGE
+    from hardware.stretch.urdf import ROBOT_URDFS, urdf_path
+
+    for model in ROBOT_URDFS:
+        limits = {j.get("name"): j.find("limit") for j in ET.parse(urdf_path(model)).getroot().iter("joint")}
+        assert (float(limits["joint_lift"].get("lower")), float(limits["joint_lift"].get("upper"))) == LIFT_RANGE
+        assert sum(float(limits[j].get("upper")) for j in ARM_JOINTS) == pytest.approx(ARM_RANGE[1])
+
+
+def test_a_start_that_is_not_reached_is_reported_and_the_episode_does_not_begin(stretch):
+    from robot_server.runner import Session, run_one, summarize
+
+    fake = stretch.robot
+    fake.world.jammed.add("lift")  # start 1 is 2 cm lower: the lift cannot get there
+    stretch.config = StretchBodyConfig(home=stretch.config.home, start_offsets=stretch.config.start_offsets,
+                                       start_timeout_s=0.5)  # fmt: skip
+    asked = []
+    session = Session(stretch, None, None, None, None, None, "drawer_open")
+    result = run_one(session, 1, 0, ask=asked.append)
+    assert result.end_reason == "start_failed" and result.steps == 0 and not asked
+    assert result.message.startswith("start 1 not reached (lift did not arrive)")
+    summary = summarize("drawer_open", "stretch", [result], None)
+    assert summary["judged_episodes"] == 0 and summary["episodes"] == 1  # not counted against the policy
+
+
 def test_missing_stretch_body_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "stretch_body", None)
     monkeypatch.setitem(sys.modules, "stretch_body.robot", None)
@@ -205,7 +249,23 @@ class StillPolicy:
     axis_change, gripper_threshold = "landscape", 0.5
 
     def act(self, rgb, depth=None):
-        return np.array([0.0, 0.0, -0.01, 0.0, 0.0, 0.0, 1.0])  # 1 cm along the dataset's forward axis
+        return np.array([0.0, 0.0, -0.01, 0.0, 0.0, 0.0, 1.0])  # 1 cm down (the label frame's z is up)
+
+
+def test_a_lift_that_stops_moving_ends_the_episode_as_blocked_while_holding(stretch, tmp_path):
+    rec = synthetic.make_recording(tmp_path / "r.r3d", n_frames=8)
+    kin = StretchKinematics()
+    assert stretch.command({"lift": 0.8, "arm": 0.2, "wrist_roll": 0.0}, 10.0).reached
+    fake = stretch.robot
+    fake.world.jammed.add("lift")  # the gripper pressing on the counter: the lift motor cannot go down
+    safety = SafetyConfig(move_timeout_s=0.4)
+    loop = ControlLoop(stretch, ReplayCamera(rec.path), StillPolicy(), MotionPlanner(kin, 0.5, safety), kin)
+    result = loop.run_episode(0)
+    assert result.end_reason == "blocked" and result.steps == safety.max_blocked_in_a_row == 3
+    assert result.message.startswith("lift did not arrive on 3 commanded moves in a row")
+    assert all(r.executed and r.reached is False and "lift" in r.pending for r in result.records)
+    held = fake.lift._axis.goal
+    assert held == pytest.approx(fake.lift._axis.pos, abs=1e-6)  # holding where it is, not pressing on
 
 
 def test_the_loop_drives_the_stretch_backend_from_a_replayed_recording(stretch, tmp_path):
@@ -468,6 +528,30 @@ def test_keyboard_commands(checkpoint, tmp_path):
     assert "at start 2" in text and "step: " in text and "bad command 'fly'" in text
     assert "run: " in text and "home: reached" in text
     assert summary["episodes"] == 1 and summary["steps"][0] <= 2
+
+
+def test_a_stale_frame_in_the_console_is_reported_and_the_console_goes_on(checkpoint, tmp_path):
+    from robot_server.runner import run
+
+    cfg = {"policy": str(checkpoint), "robot": "sim", "task": "drawer_open", "interactive": True,
+           "rgb_size": [160, 120], "record": False, "log_dir": None}  # fmt: skip
+    from robot_server.backends import sim as sim_backend
+
+    real_read, calls = sim_backend.SimCamera.read, {"n": 0}
+
+    def stale_once(self, timeout):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise CameraLost("stale frame: 0.90 s old (limit 0.5 s)")
+        return real_read(self, timeout)
+
+    stdout = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sim_backend.SimCamera, "read", stale_once)
+        run(cfg, stdin=io.StringIO("step\nstep\nstatus\nquit\n"), stdout=stdout)
+    text = stdout.getvalue()
+    assert "step: no fresh frame (stale frame: 0.90 s old" in text and "the robot holds" in text
+    assert "step: ok" in text and "joints {" in text  # the next step ran, and the console still answers
 
 
 def test_stop_interrupts_a_run(checkpoint, tmp_path):

@@ -38,6 +38,7 @@ safety:                 # robot_server.safety.SafetyConfig
   max_ik_position_error_m: 0.01
   max_ik_rotation_error_deg: 5.0
   max_rejected_in_a_row: 3
+  max_blocked_in_a_row: 3   # commanded moves in a row that do not arrive: the episode ends as `blocked`
   move_timeout_s: 5.0
 
 stretch:                # robot=stretch only (robot_server.backends.stretch.StretchBodyConfig)

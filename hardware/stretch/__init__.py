@@ -6,6 +6,7 @@ when it has arrived; ``urdf``: the Stretch-with-iPhone URDF (imported on its own
 
 from .joints import (
     ARM_JOINTS,
+    ARM_RANGE,
     BASE_X_RANGE,
     COMMAND_JOINTS,
     COMMANDS,
@@ -15,6 +16,7 @@ from .joints import (
     GRIPPER_OPEN,
     GRIPPER_RANGE,
     HOME,
+    LIFT_RANGE,
     PRISMATIC_COMMANDS,
     WRIST_COMMANDS,
     StretchJointState,
@@ -25,6 +27,7 @@ from .motion import ArrivalTolerance, MoveResult, arrived, within
 
 __all__ = [
     "ARM_JOINTS",
+    "ARM_RANGE",
     "BASE_X_RANGE",
     "COMMAND_JOINTS",
     "COMMANDS",
@@ -34,6 +37,7 @@ __all__ = [
     "GRIPPER_OPEN",
     "GRIPPER_RANGE",
     "HOME",
+    "LIFT_RANGE",
     "PRISMATIC_COMMANDS",
     "WRIST_COMMANDS",
     "ArrivalTolerance",

@@ -29,6 +29,9 @@ WRIST_COMMANDS = ("wrist_yaw", "wrist_pitch", "wrist_roll")
 
 # The mobile base driving straight, as a virtual prismatic joint (formats.md section 6).
 BASE_X_RANGE = (-1.0, 1.1)
+# Hello Robot's URDFs (SE3 and RE2V0 alike): joint_lift 0..1.1 m, each of the 4 arm segments 0..0.13 m.
+LIFT_RANGE = (0.0, 1.1)
+ARM_RANGE = (0.0, 4 * 0.13)
 # stretch_body's SE3 base 'max' motion profile (robot_params_SE3.py: base.motion.max.vel_m 0.3) and the
 # effort written into the URDF's virtual joint (the wheels' combined push, N; nothing reads it as a limit).
 BASE_X_MAX_SPEED = 0.3

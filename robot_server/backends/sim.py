@@ -69,9 +69,11 @@ class SimRobot:
     def num_starts(self) -> int:
         return len(EVAL_STARTS)
 
-    def start(self, i: int) -> None:
-        """Scene and robot back to evaluation start i (in simulation the fixture is reset too)."""
+    def start(self, i: int) -> MoveResult:
+        """Scene and robot back to evaluation start i (in simulation the fixture is reset too): placed there,
+        so it always arrives."""
         self.env.reset(i)
+        return MoveResult(True, 0.0, self.env.joints())
 
     def home(self, timeout: float = 10.0) -> MoveResult:
         """Lift, arm, wrist and gripper to the pose the starts are offsets of; the base stays."""

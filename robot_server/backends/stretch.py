@@ -34,8 +34,10 @@ import time
 from dataclasses import dataclass, field
 
 from hardware.stretch import (
+    ARM_RANGE,
     GRIPPER_RANGE,
     HOME,
+    LIFT_RANGE,
     PRISMATIC_COMMANDS,
     WRIST_COMMANDS,
     ArrivalTolerance,
@@ -67,15 +69,32 @@ class StretchBodyConfig:
     settle_readings: int = 2  # fresh, stopped, in-tolerance status readings that make a move arrive
     poll_s: float = 0.01  # how often the wait looks at the status the threads refresh
     release_on_close: bool = False  # True: stretch_body's stop() drops the torque of wrist yaw and gripper
+    start_timeout_s: float = 20.0  # a start not reached by then is reported, and that episode does not begin
+
+
+SECTION_KEYS = ("home", "start_offsets", "gripper_closed_pct", "tolerance", "release_on_close", "start_timeout_s")
+TOLERANCE_KEYS = ("position_m", "angle_rad", "per_joint")
+HOME_KEYS = ("lift", "arm", "wrist_yaw", "wrist_pitch", "wrist_roll", "gripper")
+
+
+def _refuse_unknown(given: dict, known: tuple[str, ...], where: str) -> None:
+    """A misspelt key would silently give a default: refuse it, naming it and what is known."""
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; known: {list(known)}")
 
 
 def make_robot(cfg: dict) -> RobotSetup:
     """``robot=stretch``: the real robot with the ``stretch:`` section of the config."""
     section = dict(cfg.get("stretch") or {})
+    _refuse_unknown(section, SECTION_KEYS, "stretch")
+    _refuse_unknown(dict(section.get("home") or {}), HOME_KEYS, "stretch.home")
     home = StretchJointState(base_x=0.0, **dict(section.get("home") or {}))
     _check_wrist_within_limits(home, "stretch.home")
     offsets = tuple((float(a), float(b)) for a, b in section.get("start_offsets") or ((0.0, 0.0),))
+    _check_starts_within_limits(home, offsets)
     tol = dict(section.get("tolerance") or {})
+    _refuse_unknown(tol, TOLERANCE_KEYS, "stretch.tolerance")
     unknown = set(tol.get("per_joint") or {}) - set(StretchJointState().as_dict())
     if unknown:
         raise ValueError(f"stretch.tolerance.per_joint: unknown joint(s) {sorted(unknown)}")
@@ -84,8 +103,22 @@ def make_robot(cfg: dict) -> RobotSetup:
                                  per_joint={**TOLERANCE.per_joint, **dict(tol.get("per_joint") or {})})  # fmt: skip
     config = StretchBodyConfig(home=home, start_offsets=offsets, tolerance=tolerance,
                                gripper_closed_pct=float(section.get("gripper_closed_pct", -35.0)),
-                               release_on_close=bool(section.get("release_on_close", False)))  # fmt: skip
+                               release_on_close=bool(section.get("release_on_close", False)),
+                               start_timeout_s=float(section.get("start_timeout_s", 20.0)))  # fmt: skip
     return RobotSetup(StretchBodyRobot(config), default_camera="record3d")
+
+
+def _check_starts_within_limits(home: StretchJointState, offsets: tuple[tuple[float, float], ...]) -> None:
+    """Home and every start inside the lift's and the arm's travel (Hello Robot's URDF): a start outside would
+    never be reached, and every episode from it would end before it began."""
+    for name, value, (low, high) in (("lift", home.lift, LIFT_RANGE), ("arm", home.arm, ARM_RANGE)):
+        if not low <= value <= high:
+            raise ValueError(f"stretch.home.{name} = {value:g} m is outside its travel [{low:g}, {high:g}]")
+    for i, (_, height) in enumerate(offsets):
+        lift = home.lift + height
+        if not LIFT_RANGE[0] <= lift <= LIFT_RANGE[1]:
+            raise ValueError(f"stretch.start_offsets[{i}] puts the lift at {lift:g} m, outside its travel "
+                             f"[{LIFT_RANGE[0]:g}, {LIFT_RANGE[1]:g}] (stretch.home.lift {home.lift:g} + {height:g})")  # fmt: skip
 
 
 def _check_wrist_within_limits(state: StretchJointState, where: str) -> None:
@@ -247,12 +280,12 @@ class StretchBodyRobot:
     def num_starts(self) -> int:
         return len(self.config.start_offsets)
 
-    def start(self, i: int) -> None:
+    def start(self, i: int) -> MoveResult:
         """Home pose offset by start i: lateral by driving the base, height by the lift."""
         lateral, height = self.config.start_offsets[i % self.num_starts]
         targets = {**self.config.home.as_dict(), "base_x": self.config.home.base_x + lateral,
                    "lift": self.config.home.lift + height}  # fmt: skip
-        self.command(targets, timeout=20.0)
+        return self.command(targets, timeout=self.config.start_timeout_s)
 
     def close(self) -> None:
         """Hold, then release stretch_body (its threads and ports). The gripper and wrist yaw keep their

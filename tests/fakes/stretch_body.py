@@ -44,6 +44,7 @@ class FakeWorld:
         self.object_pct: float | None = None  # the fingers stall here when closing on an object
         self.dropped = False  # the gripper let go of the object (torque off)
         self.status_reads = 0
+        self.jammed: set[str] = set()  # prismatic joints held by an obstacle: their motor runs, they do not move
 
 
 class Device:
@@ -119,7 +120,7 @@ class PrismaticJoint(Device):
     def _refresh(self, dt: float) -> None:
         if self.world.runstop:  # the run-stop halts the steppers (pimu.py runstop_event; stepper 'runstop_on')
             self._axis.goal = self._axis.pos
-        self._axis.advance(dt)
+        self._axis.advance(0.0 if self.name in self.world.jammed else dt)
         self.motor.status.update(pos=self._axis.pos, vel=self._axis.vel, is_mg_moving=int(self._axis.moving),
                                  is_moving=int(self._axis.moving), runstop_on=int(self.world.runstop),
                                  near_pos_setpoint=int(abs(self._axis.goal - self._axis.pos) < 1e-3))  # fmt: skip
