@@ -139,8 +139,8 @@ def run_one(session: Session, start: int, number: int, ask: Callable[[str], str]
     result = session.loop.run_episode(
         start, success=session.judge, max_steps=max_steps, recorder=recorder, should_stop=should_stop
     )
-    if result.end_reason == "robot_stopped":
-        return result  # not judged: the operator has the robot to see to
+    if result.end_reason == "robot_stopped" or result.end_reason in NOT_THE_POLICYS:
+        return result  # not judged: the operator has the robot or the phone to see to
     if session.judge is None:  # the real robot: the operator judges
         result.success = ask(f"episode {number} (start {start}): success? [y/N] ").strip().lower().startswith("y")
         result.end_reason = "success" if result.success else result.end_reason
@@ -148,7 +148,7 @@ def run_one(session: Session, start: int, number: int, ask: Callable[[str], str]
 
 
 # Episodes that never gave the policy its chance: they are reported, not counted in the success rate.
-NOT_THE_POLICYS = ("start_failed",)
+NOT_THE_POLICYS = ("start_failed", "camera_lost")
 
 
 RUN_FILE = "run.json"  # in log_dir, written before the first episode: what ran, even when the run dies
@@ -204,19 +204,7 @@ def run(cfg: dict, stdin: IO[str] | None = None, stdout: IO[str] | None = None) 
         if cfg.get("interactive"):
             results = Console(session, stdin, stdout).serve()
         else:
-            first = int(cfg.get("first_start", 0))
-            starts = session.robot.num_starts
-            for j in range(int(cfg.get("episodes", starts))):
-                start = (first + j) % starts
-                r = run_one(session, start, j, ask=lambda q: _ask(q, stdin, stdout))
-                results.append(r)
-                print(f"episode {j + 1}: start {start}: {'success' if r.success else 'failure'} ({r.end_reason}) "
-                      f"after {r.steps} steps, {r.seconds:.1f} s{': ' + r.message if r.message else ''}",
-                      file=sys.stderr, flush=True)  # fmt: skip
-                if r.end_reason in ("robot_stopped", "start_failed"):
-                    print(f"robot-server: {r.message or 'the robot stopped'}; no further episodes", file=sys.stderr,
-                          flush=True)  # fmt: skip
-                    break
+            results = run_scripted(session, cfg, ask=lambda q: _ask(q, stdin, stdout))
     finally:
         session.close()
     summary = summarize(session.task, cfg.get("robot", "sim"), results, session.log_dir, policy_record(session.policy))
@@ -225,6 +213,41 @@ def run(cfg: dict, stdin: IO[str] | None = None, stdout: IO[str] | None = None) 
     print(table(results), file=stdout)
     print(json.dumps(summary), file=stdout, flush=True)
     return summary
+
+
+def run_scripted(session: Session, cfg: dict, ask: Callable[[str], str]) -> list[EpisodeResult]:
+    """``episodes`` episodes from ``first_start`` on. A robot that stops or misses a start ends the run; a lost
+    phone is waited for up to ``camera_reconnect_s`` (it may have been unplugged or locked), then the run goes
+    on or ends, saying which. Neither counts against the policy."""
+    results: list[EpisodeResult] = []
+    first, starts = int(cfg.get("first_start", 0)), session.robot.num_starts
+    for j in range(int(cfg.get("episodes", starts))):
+        start = (first + j) % starts
+        r = run_one(session, start, j, ask=ask)
+        results.append(r)
+        print(f"episode {j + 1}: start {start}: {'success' if r.success else 'failure'} ({r.end_reason}) "
+              f"after {r.steps} steps, {r.seconds:.1f} s{': ' + r.message if r.message else ''}",
+              file=sys.stderr, flush=True)  # fmt: skip
+        if r.end_reason in ("robot_stopped", "start_failed"):
+            print(f"robot-server: {r.message or 'the robot stopped'}; no further episodes", file=sys.stderr, flush=True)
+            break
+        if r.end_reason == "camera_lost" and not _camera_back(session.camera, float(cfg.get("camera_reconnect_s", 30))):
+            break
+    return results
+
+
+def _camera_back(camera: Camera, timeout_s: float) -> bool:
+    reconnect = getattr(camera, "reconnect", None)
+    if reconnect is not None:
+        print(f"robot-server: the phone stopped streaming; waiting up to {timeout_s:g} s for it to come back",
+              file=sys.stderr, flush=True)  # fmt: skip
+        if reconnect(timeout_s):
+            print("robot-server: the phone is streaming again; going on", file=sys.stderr, flush=True)
+            return True
+    print(f"robot-server: the phone did not come back within {timeout_s:g} s (unplugged, locked, or Record3D "
+          "stopped streaming); no further episodes, none of them counted against the policy",
+          file=sys.stderr, flush=True)  # fmt: skip
+    return False
 
 
 def _ask(question: str, stdin: IO[str], stdout: IO[str]) -> str:

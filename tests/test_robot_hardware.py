@@ -338,6 +338,52 @@ def test_a_silent_or_unplugged_phone_is_a_lost_camera(phone):
         camera.read(timeout=0.05)
 
 
+def test_an_unplugged_phone_that_comes_back_streams_again(phone, monkeypatch):
+    camera, stream = phone
+    stream.stop()  # unplugged: the library calls on_stream_stopped
+    monkeypatch.setattr(fake_record3d.Record3DStream, "devices", [])
+    assert camera.reconnect(0.3, poll_s=0.05) is False  # not back within the time
+    threading.Timer(0.2, lambda: monkeypatch.setattr(fake_record3d.Record3DStream, "devices",
+                                                     [fake_record3d.DeviceInfo()])).start()  # fmt: skip
+    assert camera.reconnect(2.0, poll_s=0.05) is True
+    new = fake_record3d.Record3DStream.last
+    assert new is not stream and new.connected is not None
+    new.emit(np.zeros((720, 960, 3), np.uint8), np.ones((144, 192), np.float32))
+    assert camera.read(timeout=1.0).rgb.shape == (720, 960, 3)
+    camera.stream = stream  # the fixture checks the first stream's thread
+
+
+class _UnpluggedPhone(ReplayCamera):
+    """A phone that streams a few frames, then stops; ``back`` says whether it returns when waited for."""
+
+    def __init__(self, path, back: bool):
+        super().__init__(path)
+        self.back, self.waits = back, []
+
+    def reconnect(self, timeout_s: float) -> bool:
+        self.waits.append(timeout_s)
+        if self.back:
+            self.index = 0
+        return self.back
+
+
+@pytest.mark.parametrize("back", [False, True], ids=["gone", "comes_back"])
+def test_an_unplugged_phone_ends_the_run_once_and_costs_the_policy_nothing(stretch, tmp_path, back):
+    from robot_server.runner import Session, run_scripted, summarize
+
+    rec = synthetic.make_recording(tmp_path / "r.r3d", n_frames=2)
+    kin = StretchKinematics()
+    camera = _UnpluggedPhone(rec.path, back)
+    loop = ControlLoop(stretch, camera, StillPolicy(), MotionPlanner(kin, 0.5), kin)
+    session = Session(stretch, camera, StillPolicy(), loop, None, None, "drawer_open")
+    asked = []
+    results = run_scripted(session, {"episodes": 5, "camera_reconnect_s": 7}, ask=lambda q: asked.append(q) or "n")
+    assert [r.end_reason for r in results] == ["camera_lost"] * (5 if back else 1)
+    assert camera.waits == [7.0] * len(results) and asked == []  # nobody asked to judge a lost camera
+    summary = summarize("drawer_open", "stretch", results, None)
+    assert summary["judged_episodes"] == 0 and summary["success_rate"] == 0.0  # none counted against the policy
+
+
 def test_the_first_frame_may_arrive_inside_connect(monkeypatch):
     monkeypatch.setitem(sys.modules, "record3d", fake_record3d.module())
     monkeypatch.setattr(fake_record3d.Record3DStream, "frame_on_connect",

@@ -7,6 +7,7 @@ robot: sim              # robot_server.registry: sim (the MuJoCo Stretch of `sim
 camera: auto            # auto (sim: the wrist render, stretch: record3d) | sim | record3d | replay (camera_file)
 camera_file: null       # the .r3d played back when camera=replay
 camera_device: 0        # record3d: index of the connected iPhone
+camera_reconnect_s: 30  # a phone that stops streaming (unplugged, locked) is waited for this long, then the run ends
 robot_model: stretch3   # stretch3 (SG3 + D405; the simulated Stretch) | stretch2 (Dex Wrist, standard gripper): URDF and mount variant
 mount: null             # the phone's measured pose: mount.json from `robot-server calibrate-mount`; null: the variant's design
 task: drawer_open       # sim task (sim-stick tasks lists them); with the real robot: a label for the logs

@@ -70,8 +70,10 @@ class Record3DCamera:
         self._stopped = False
         self._error: str | None = None
         self._served = 0.0  # stamp of the last frame ``read`` returned
+        self._device_index, self._record3d = device_index, None
         if stream is None:
             record3d = hardware_module("record3d", "camera=record3d", INSTALL)
+            self._record3d = record3d
             devices = record3d.Record3DStream.get_connected_devices() if devices is None else devices
             if not devices:
                 raise CameraLost("no iPhone found: connect it by USB and start USB streaming in Record3D")
@@ -140,6 +142,28 @@ class Record3DCamera:
             if left <= 0 or not self._event.wait(left):
                 raise CameraLost(f"no frame from the iPhone for {timeout:.2f} s")
             self._event.clear()
+
+    def reconnect(self, timeout_s: float, poll_s: float = 0.5) -> bool:
+        """After the stream stopped (the phone unplugged or locked): look for the phone every ``poll_s`` and
+        stream from it again, for up to ``timeout_s``. False when it did not come back in time."""
+        if self._record3d is None:
+            return False  # a stream handed in from outside cannot be opened again here
+        with self._lock:
+            if not self._stopped:
+                return True  # the stream never stopped: frames were only late
+        deadline = time.monotonic() + timeout_s
+        while True:
+            devices = self._record3d.Record3DStream.get_connected_devices()
+            if len(devices) > self._device_index:
+                stream = self._record3d.Record3DStream()
+                with self._lock:
+                    self._frame, self._stopped, self._error = None, False, None
+                self._attach(stream)
+                if stream.connect(devices[self._device_index]):
+                    return True
+            if time.monotonic() + poll_s > deadline:
+                return False
+            time.sleep(poll_s)
 
     def close(self) -> None:
         self.stream.disconnect()
