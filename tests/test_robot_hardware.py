@@ -117,8 +117,30 @@ def test_a_grasp_is_waited_for_and_arrives_when_the_fingers_stop_on_the_object(m
     assert result.reached and time.monotonic() - t0 > 0.3  # ~60 pct of travel at ~120 pct/s, then two readings
     assert robot.joints().gripper == pytest.approx(fake.end_of_arm.get_joint("stretch_gripper").gripper_conversion
                                                    .robotis_to_finger(20.0), abs=1e-3)  # fmt: skip
+    gripper = fake.end_of_arm.get_joint("stretch_gripper")
+    assert gripper._axis.goal == -35.0  # squeezing while the session runs
     robot.close()
-    assert not fake.world.dropped  # the end of the session keeps the grip
+    assert not fake.world.dropped  # the end of the session keeps the grip...
+    assert gripper._axis.goal == pytest.approx(20.0, abs=0.5)  # ...at where the fingers rest, not squeezing
+
+
+def test_the_run_stop_drops_what_the_gripper_holds_sags_the_pitch_and_says_so():
+    fake = started_fake(object_pct=20.0)
+    robot = StretchBodyRobot(StretchBodyConfig(), robot=fake)
+    assert robot.command({"gripper": GRIPPER_CLOSED, "wrist_pitch": -0.2}, 5.0).reached
+    pitch = robot.joints().wrist_pitch
+    fake.world.runstop = True
+    time.sleep(0.3)  # the status threads run the sentry
+    with pytest.raises(RobotStopped, match="a held object drops and the wrist pitch sags under the phone"):
+        robot.joints()
+    servos = {name: fake.end_of_arm.get_joint(name).torque_enabled
+              for name in ("wrist_yaw", "wrist_pitch", "wrist_roll", "stretch_gripper")}  # fmt: skip
+    assert servos == dict.fromkeys(servos, False) and fake.world.dropped
+    fake.world.runstop = False  # released: torque back, holding where the pitch fell
+    time.sleep(0.3)
+    assert robot.joints().wrist_pitch == pytest.approx(pitch - fake.world.pitch_flop, abs=0.02)
+    assert all(fake.end_of_arm.get_joint(name).torque_enabled for name in servos)
+    robot.close()
 
 
 def test_release_on_close_lets_stretch_body_drop_the_torque():

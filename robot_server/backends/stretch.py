@@ -30,6 +30,7 @@ moves lift, arm, wrist and gripper only, never the base; it is not stretch_body'
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -52,6 +53,14 @@ from ..interfaces import RobotStopped, hardware_module
 from ..registry import RobotSetup
 
 GRIPPER_JOINT = "stretch_gripper"
+# What the run-stop does on a Stretch 3 (SE3) and a Stretch 2 (RE2V0) alike, read in stretch_body 0.7.31: the
+# steppers (base, lift, arm) stop; the Dynamixel sentry (dynamixel_hello_XL430.py step_sentry, with
+# robot_sentry 'dynamixel_stop_on_runstop': 1) stops and turns off the torque of every servo with
+# 'enable_runstop': 1, which is the wrist yaw, pitch, roll and the gripper (robot_params_SE3.py
+# SE3_stretch_gripper_SG3, SE3_wrist_yaw_DW3, SE3_wrist_pitch_DW3, SE3_wrist_roll_DW3; the RE2V0 devices
+# likewise), and turns it back on at release.
+RUNSTOP_EFFECT = ("the base, lift and arm stopped, and stretch_body turned off the torque of the wrist yaw, pitch, "
+                  "roll and gripper: a held object drops and the wrist pitch sags under the phone")  # fmt: skip
 HOME_COMMAND = "stretch_robot_home.py"
 # Per joint (m, rad): stretch_body's own SE3 ``distance_tol`` for the arm (0.008 m) and the wrist pitch
 # (0.1 rad); yaw and roll carry the phone on a P-only loop, so 0.03 rad rather than their 0.015.
@@ -158,7 +167,7 @@ class StretchBodyRobot:
     # -- reading
     def _check_runstop(self) -> None:
         if self.robot.pimu.status["runstop_event"]:
-            raise RobotStopped("the run-stop is on: the robot stopped and the episode ended; release the run-stop "
+            raise RobotStopped(f"the run-stop is on: {RUNSTOP_EFFECT}; the episode ended. Release the run-stop "
                                "(press the glowing button) and start a new episode")  # fmt: skip
 
     def joints(self) -> StretchJointState:
@@ -287,10 +296,24 @@ class StretchBodyRobot:
                    "lift": self.config.home.lift + height}  # fmt: skip
         return self.command(targets, timeout=self.config.start_timeout_s)
 
+    def ease_grip(self) -> float | None:
+        """Command the gripper to where its fingers now rest: a grasp is then held at no squeeze, instead of
+        pressing toward ``gripper_closed_pct`` with nothing to watch it. stretch_body's own stall sentry does
+        the same while it runs (stretch_gripper.py ``StretchGripper.step_sentry``: a stalled, straining
+        gripper is backed off, "the gripper's spring design allows it to retain its grasp despite the
+        backoff"), and it stops with ``robot.stop()``. Returns the pct commanded."""
+        resting = float(self._gripper.status["pos_pct"])
+        self.robot.end_of_arm.move_to(GRIPPER_JOINT, resting)
+        return resting
+
     def close(self) -> None:
-        """Hold, then release stretch_body (its threads and ports). The gripper and wrist yaw keep their
-        torque, and so what they hold, unless ``release_on_close``."""
+        """Hold, ease the grip, then release stretch_body (its threads and ports). The gripper and wrist yaw
+        keep their torque, and so what they hold, unless ``release_on_close``."""
         self.hold()
+        if not self.robot.pimu.status["runstop_event"]:  # under the run-stop the servos have no torque anyway
+            pct = self.ease_grip()
+            print(f"robot-server: the gripper holds at {pct:.1f} pct (where its fingers rest), not squeezing, "
+                  "after stretch_body stops", file=sys.stderr)  # fmt: skip
         if not self.config.release_on_close:
             for name in ("wrist_yaw", GRIPPER_JOINT):
                 self.robot.end_of_arm.get_joint(name).params["disable_torque_on_stop"] = 0

@@ -45,6 +45,7 @@ class FakeWorld:
         self.dropped = False  # the gripper let go of the object (torque off)
         self.status_reads = 0
         self.jammed: set[str] = set()  # prismatic joints held by an obstacle: their motor runs, they do not move
+        self.pitch_flop = 0.6  # rad the phone pulls a torque-less wrist pitch down
 
 
 class Device:
@@ -200,9 +201,23 @@ class DynamixelHelloXL430(Device):
     def _measured(self) -> float:
         return self._axis.pos
 
-    def _refresh(self, dt: float) -> None:
-        # dynamixel_hello_XL430.step_sentry: a run-stop sets was_runstopped, which blocks move_to until released
+    def _sentry_runstop(self) -> None:
+        """dynamixel_hello_XL430.py ``step_sentry`` with ``dynamixel_stop_on_runstop`` and this servo's
+        ``enable_runstop`` (1 for yaw, pitch, roll and the gripper, robot_params_SE3.py): at the run-stop,
+        ``stop_trajectory()`` and ``disable_torque()``; at release, ``enable_torque()``, holding where it is."""
+        if self.world.runstop and not self.was_runstopped:
+            self.torque_enabled = False
+            self._went_limp()
+        elif not self.world.runstop and self.was_runstopped:
+            self.torque_enabled = True
+            self._axis.goal = self._axis.pos
         self.was_runstopped = self.world.runstop
+
+    def _went_limp(self) -> None:
+        """What the joint does with no torque: the yaw and roll stay put (nothing pulls them)."""
+
+    def _refresh(self, dt: float) -> None:
+        self._sentry_runstop()  # which also blocks move_to until released (``if self.was_runstopped: return``)
         if self.torque_enabled:
             self._axis.advance(dt)
         self.status.update(timestamp_pc=time.time(), pos=self._measured(), vel=self._axis.vel,
@@ -215,6 +230,9 @@ class WristPitch(DynamixelHelloXL430):
 
     def _measured(self) -> float:
         return self._axis.pos - self.world.pitch_sag
+
+    def _went_limp(self) -> None:
+        self._axis.pos = self._axis.goal = self._axis.pos - self.world.pitch_flop  # the phone pulls it down
 
 
 class GripperConversion:
@@ -273,11 +291,15 @@ class StretchGripper(DynamixelHelloXL430):
 
     def stop(self, close_port=True):
         super().stop(close_port)
-        if not self.torque_enabled and self.world.object_pct is not None and self._axis.pos <= self.world.object_pct:
+        if not self.torque_enabled:
+            self._went_limp()
+
+    def _went_limp(self) -> None:
+        if self.world.object_pct is not None and self._axis.pos <= self.world.object_pct:
             self.world.dropped = True  # the fingers go limp: what they held falls
 
     def _refresh(self, dt: float) -> None:
-        self.was_runstopped = self.world.runstop
+        self._sentry_runstop()
         if self.torque_enabled:
             self._axis.advance(dt, limit=self.world.object_pct)
         rad_per_pct = abs(self.PCT_TO_TICK) * RAD_PER_TICK
