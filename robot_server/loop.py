@@ -49,6 +49,7 @@ class StepRecord:
     reached: bool | None  # None when nothing was commanded
     seconds: dict[str, float]  # observe, act, plan, command (the move itself), total_compute
     pending: tuple[str, ...] = ()  # the joints that had not arrived when the move's wait ended
+    camera_goal: list[list[float]] | None = None  # 4x4 planned camera link pose, root frame (None: no plan)
 
     @property
     def executed(self) -> bool:
@@ -137,7 +138,8 @@ class ControlLoop:
         seconds = {"observe": t1 - t0, "act": t2 - t1, "plan": t3 - t2, "command": t4 - t3, "total_compute": t3 - t0}
         record = StepRecord(index, plan.reason, None if plan.action is None else plan.action.tolist(), plan.clipped,
                             plan.gripper_closed, plan.targets, joints.as_dict(), after.as_dict(), reached,
-                            seconds, tuple(pending))  # fmt: skip
+                            seconds, tuple(pending),
+                            None if plan.camera_goal is None else plan.camera_goal.tolist())  # fmt: skip
         if recorder is not None:
             recorder.add_step(record.__dict__)
         return record

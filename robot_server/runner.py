@@ -40,6 +40,7 @@ class Session:
     judge: Callable[[], bool] | None  # live success check (sim); None: ask the operator after the episode
     log_dir: Path | None
     task: str
+    view: str | None = None  # "rerun": every episode to a Rerun viewer, or an .rrd beside its log
 
     def close(self) -> None:
         for part in (self.camera, self.robot, self.policy):
@@ -111,7 +112,23 @@ def assemble_session(cfg: dict, acting: ActingPolicy, robot: Robot, camera: Came
     planner = MotionPlanner(kinematics, threshold, SafetyConfig.from_dict(cfg.get("safety")))
     loop = ControlLoop(robot, camera, acting, planner, kinematics)
     log_dir = Path(cfg["log_dir"]) if cfg.get("record", True) and cfg.get("log_dir") else None
-    return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")))
+    view = cfg.get("view")
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {[v for v in VIEWS if v]} or null, got {view!r}")
+    return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")), view)
+
+
+VIEWS = (None, "rerun")
+
+
+def episode_recorder(session: Session, number: int):
+    """The episode log (``log_dir``) and, with ``view=rerun``, the Rerun view, fed as one; None: neither."""
+    from .viewer import Recorders, RerunEpisode
+
+    name = f"episode_{number:03d}"
+    log = EpisodeRecorder(session.log_dir, name) if session.log_dir else None
+    view = RerunEpisode(session.log_dir, name) if session.view == "rerun" else None
+    return None if log is None and view is None else Recorders(log, view)
 
 
 def build_session(cfg: dict) -> Session:
@@ -135,7 +152,7 @@ def run_one(session: Session, start: int, number: int, ask: Callable[[str], str]
             return EpisodeResult(start, False, 0, "start_failed", moved.seconds,
                                  message=f"start {start} not reached ({', '.join(moved.pending) or 'a joint'} did "
                                  "not arrive): the robot holds and the episode did not begin")  # fmt: skip
-    recorder = EpisodeRecorder(session.log_dir, f"episode_{number:03d}") if session.log_dir else None
+    recorder = episode_recorder(session, number)
     result = session.loop.run_episode(
         start, success=session.judge, max_steps=max_steps, recorder=recorder, should_stop=should_stop
     )

@@ -673,3 +673,32 @@ def test_move_checks_the_directions_on_the_robot(checkpoint, tmp_path):
     image_up = -before[:3, 0]  # the camera link's x points down the image
     np.testing.assert_allclose(up[:3, 3] - forward[:3, 3], 0.03 * image_up, atol=2e-3)
     assert out.getvalue().count("move: reached") == 2
+
+
+def test_view_rerun_saves_each_episode_as_an_rrd_that_rerun_verifies(checkpoint, tmp_path):
+    """``view=rerun`` with no viewer running: one ``.rrd`` per episode beside its log, which Rerun's own
+    ``rerun rrd verify`` loads, holding the camera images, the action, the goal, the targets and the end."""
+    from robot_server import viewer
+    from robot_server.runner import run
+
+    assert not viewer.viewer_listening()  # nothing listens here in the tests: the file path is taken
+    cfg = {"policy": str(checkpoint), "robot": "sim", "task": "drawer_open", "episodes": 1, "view": "rerun",
+           "rgb_size": [160, 120], "safety": {"max_steps": 2}, "log_dir": str(tmp_path)}  # fmt: skip
+    run(cfg, stdout=io.StringIO())
+    rrd = tmp_path / "episode_000.rrd"
+    rerun_cli = Path(sys.executable).parent / "rerun"
+    verified = subprocess.run([rerun_cli, "rrd", "verify", rrd], capture_output=True, text=True, timeout=120)
+    assert verified.returncode == 0, verified.stderr[-2000:]
+    printed = subprocess.run([rerun_cli, "rrd", "print", "--verbose", rrd], capture_output=True, text=True,
+                             timeout=120)  # fmt: skip
+    assert printed.returncode == 0, printed.stderr[-2000:]
+    for entity in ("/camera/rgb", "/camera/depth", "/action/x", "/world/goal", "/targets/lift", "/log"):
+        assert entity in printed.stdout, entity
+
+
+def test_view_must_be_known(checkpoint, tmp_path):
+    from robot_server.runner import run
+
+    cfg = {"policy": str(checkpoint), "robot": "sim", "task": "drawer_open", "view": "rerunn", "log_dir": None}
+    with pytest.raises(ValueError, match="view must be one of \\['rerun'\\] or null, got 'rerunn'"):
+        run(cfg, stdout=io.StringIO())

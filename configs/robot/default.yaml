@@ -53,6 +53,7 @@ stretch:                # robot=stretch only (robot_server.backends.stretch.Stre
   release_on_close: false      # true: stretch_body's stop() turns the gripper's torque off (drops what it holds)
 
 record: true            # write every episode (.r3d + .json) under log_dir
+view: null              # rerun: each step to a Rerun viewer running here (`rerun`), else episode_NNN.rrd in log_dir
 log_dir: runs/robot/${now:%Y-%m-%d_%H-%M-%S}
 
 hydra:
