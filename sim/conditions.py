@@ -7,7 +7,8 @@ knocked in its mount, and where the robot starts. Demonstrations are always reco
 conditions apply to evaluation episodes only.
 
 Each condition has a ``name`` and a ``severity`` (1.0: the ranges below; 0: no change; the ranges scale
-linearly). It acts through two hooks: ``prepare(task, rng)`` before the scene is compiled (things added to
+linearly) up to its ``MAX_SEVERITY``, the largest at which every value it draws stays physical (``SEVERITY_LIMIT``
+says what would break beyond it); a severity outside ``0..MAX_SEVERITY`` is refused. It acts through two hooks: ``prepare(task, rng)`` before the scene is compiled (things added to
 it) and ``apply(env, rng)`` after the simulated Stretch is built (model edits, the start pose, a filter on
 the camera's frames). Conditions compose: ``parse("lighting+mount@0.5")`` is both in one episode.
 ``episode_env(task, seed, conditions, draw_seed)`` builds the episode's ``StretchEnv``; every draw comes from
@@ -17,6 +18,7 @@ the camera's frames). Conditions compose: ``parse("lighting+mount@0.5")`` is bot
 from __future__ import annotations
 
 import abc
+import math
 import zlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
@@ -26,8 +28,10 @@ import cv2
 import mujoco
 import numpy as np
 
+from hardware.design import MountDesign
 from stick_data import pose
 
+from .robot_env import NOMINAL_ARM
 from .scene import rgba, vec
 from .stick import add_depth_faults, reflective_depth
 from .tasks import Task
@@ -40,6 +44,10 @@ GROUPS: dict[str, tuple[str, ...]] = {}
 def register(cls: type[Condition]) -> type[Condition]:
     if cls.name in _REGISTRY or cls.name in GROUPS:
         raise ValueError(f"condition {cls.name!r} registered twice")
+    if not (np.isfinite(cls.MAX_SEVERITY) and cls.MAX_SEVERITY >= 1.0 and cls.SEVERITY_LIMIT):
+        raise ValueError(
+            f"condition {cls.name!r}: needs a finite MAX_SEVERITY >= 1 and the SEVERITY_LIMIT it comes from"
+        )
     _REGISTRY[cls.name] = cls
     return cls
 
@@ -52,10 +60,13 @@ def names() -> list[str]:
 class Condition(abc.ABC):
     name: ClassVar[str]
     description: ClassVar[str]
+    MAX_SEVERITY: ClassVar[float]  # the largest severity at which every draw stays physical
+    SEVERITY_LIMIT: ClassVar[str]  # what leaves the physical range above MAX_SEVERITY
 
     def __init__(self, severity: float = 1.0):
-        if not np.isfinite(severity) or severity < 0:
-            raise ValueError(f"condition {self.name}: severity must be >= 0, got {severity}")
+        if not (np.isfinite(severity) and 0 <= severity <= self.MAX_SEVERITY):
+            raise ValueError(f"condition {self.name}: severity {severity:g} is outside its allowed range "
+                             f"0..{self.MAX_SEVERITY:g} ({self.SEVERITY_LIMIT})")  # fmt: skip
         self.severity = float(severity)
 
     def prepare(self, task: Task, rng: np.random.Generator) -> None:
@@ -77,12 +88,27 @@ def _uniform(rng: np.random.Generator, half_range: float, n: int | None = None):
     return rng.uniform(-half_range, half_range, n)
 
 
+def _floor(limit: float) -> float:
+    """``limit`` rounded down to two decimals: a ``MAX_SEVERITY`` that reads exactly and stays inside ``limit``."""
+    return math.floor(limit * 100) / 100
+
+
 # ---------------------------------------------------------------- lighting
+
+
+KELVIN_FIT = (1000.0, 40000.0)  # the colour temperatures kelvin_rgb's fit covers
+# The scene's lamps are white as modelled; a day's lamp is coloured relative to a neutral-white 4000 K lamp, so
+# that the documented 2700-6500 K lies on both sides of it: below 4000 K warmer (redder), above cooler (bluer).
+NOMINAL_LAMP_K = 4000.0
+LAMP_K = (2700.0, 6500.0)  # a day's lamp at severity 1: incandescent to daylight
 
 
 def kelvin_rgb(kelvin: float) -> np.ndarray:
     """RGB gains of a black body at ``kelvin`` relative to daylight (6500 K -> 1, 1, 1), after Tanner
-    Helland's fit to Mitchell Charity's black-body table (the usual approximation in renderers)."""
+    Helland's fit to Mitchell Charity's black-body table (the usual approximation in renderers); defined on
+    ``KELVIN_FIT`` (below it the fit's logarithms leave their domain)."""
+    if not KELVIN_FIT[0] <= kelvin <= KELVIN_FIT[1]:
+        raise ValueError(f"colour temperature {kelvin:g} K is outside {KELVIN_FIT[0]:g}-{KELVIN_FIT[1]:g} K")
 
     def raw(k: float) -> np.ndarray:
         t = k / 100.0
@@ -94,12 +120,22 @@ def kelvin_rgb(kelvin: float) -> np.ndarray:
     return raw(kelvin) / raw(6500.0)
 
 
+def lamp_tint(kelvin: float) -> np.ndarray:
+    """The RGB factor that turns the nominal (white, ``NOMINAL_LAMP_K``) lamp into one at ``kelvin``."""
+    return kelvin_rgb(kelvin) / kelvin_rgb(NOMINAL_LAMP_K)
+
+
 @register
 class Lighting(Condition):
     name = "lighting"
     description = ("another time of day: a sun through the window (direction, intensity), the lamps dimmer or "
                    "brighter and warmer or cooler (2700-6500 K), shadows off on 30 % of the days")  # fmt: skip
     SHADOWS_OFF_P = 0.3  # at severity 1: the chance that this day's render has no shadows
+    LAMP_GAIN = 1.6  # at severity 1: the lamps x1/1.6 .. x1.6
+    AMBIENT = 0.4  # at severity 1: the headlight's ambient x0.6 .. x1.4
+    MAX_SEVERITY = _floor(min((NOMINAL_LAMP_K - KELVIN_FIT[0]) / (NOMINAL_LAMP_K - LAMP_K[0]), 1 / AMBIENT))
+    SEVERITY_LIMIT = (f"beyond it the warmest lamp falls below {KELVIN_FIT[0]:g} K, where the black-body fit ends; "
+                      f"at {1 / AMBIENT:g} the ambient light's factor reaches zero")  # fmt: skip
 
     def prepare(self, task: Task, rng: np.random.Generator) -> None:
         s = self.severity
@@ -113,14 +149,23 @@ class Lighting(Condition):
             f'    <light name="sun" type="directional" pos="0 0 3" dir="{vec(direction)}" diffuse="{vec(sun)}" '
             'castshadow="true"/>'))  # fmt: skip
 
+    def lamp_kelvin_range(self) -> tuple[float, float]:
+        """This severity's colour temperatures: ``LAMP_K`` scaled about the nominal lamp."""
+        s = self.severity
+        return NOMINAL_LAMP_K - (NOMINAL_LAMP_K - LAMP_K[0]) * s, NOMINAL_LAMP_K + (LAMP_K[1] - NOMINAL_LAMP_K) * s
+
+    def lamp_colour(self, rng: np.random.Generator) -> np.ndarray:
+        """The day's factor on the lamps' RGB: a gain and a colour temperature, both drawn about the nominal lamp."""
+        gain = float(np.exp(_uniform(rng, np.log(self.LAMP_GAIN) * self.severity)))
+        return gain * lamp_tint(rng.uniform(*self.lamp_kelvin_range()))
+
     def apply(self, env, rng: np.random.Generator) -> None:
         s = self.severity
         m = env.model
-        gain = float(np.exp(_uniform(rng, np.log(1.6) * s)))  # lamps x0.6 .. x1.6
-        warmth = kelvin_rgb(6500 - rng.uniform(0, 3800) * s)
+        colour = self.lamp_colour(rng)
         for light in ("ceiling", "fill"):
-            m.light_diffuse[m.light(light).id] *= gain * warmth
-        m.vis.headlight.ambient[:] = np.asarray(m.vis.headlight.ambient) * (1 + _uniform(rng, 0.4 * s))
+            m.light_diffuse[m.light(light).id] *= colour
+        m.vis.headlight.ambient[:] = np.asarray(m.vis.headlight.ambient) * (1 + _uniform(rng, self.AMBIENT * s))
         if env.camera is not None and rng.random() < self.SHADOWS_OFF_P * min(1.0, s):
             env.camera.shadows = False
 
@@ -133,6 +178,11 @@ class FixtureDisplaced(Condition):
     name = "fixture_moved"
     description = "the fixture stands up to 3 cm (each horizontal axis) and 3 degrees from where it was"
     METRES, DEGREES = 0.03, 3.0
+    # Measured in scenes 0-2 of every task: the closest fixture (pick_place's) keeps 0.19 m from the robot at its
+    # evaluation starts and 0.23 m from the walls and furniture, and no fixture point lies over 0.68 m from its
+    # front-centre. At severity 2 a point moves at most 0.03 * 2 * sqrt(2) + 0.68 * sin(6 deg) = 0.16 m.
+    MAX_SEVERITY = 2.0
+    SEVERITY_LIMIT = "beyond it the fixture could reach the robot at its start (0.19 m away in the closest scene)"
 
     def apply(self, env, rng: np.random.Generator) -> None:
         s = self.severity
@@ -180,6 +230,10 @@ class Distractors(Condition):
     name = "distractors"
     description = "1-3 everyday objects (mug, carton, bottle, tin) of random colours on the surfaces by the fixture"
     MAX_OBJECTS = 3
+    MAX_SEVERITY = 1.0
+    SEVERITY_LIMIT = (
+        f"the count, 1 to {MAX_OBJECTS} x severity, is held at {MAX_OBJECTS}: a higher severity draws no more"
+    )
 
     def prepare(self, task: Task, rng: np.random.Generator) -> None:
         surfaces = task.surfaces()
@@ -210,10 +264,13 @@ class CameraShift(Condition):
     name = "camera"
     description = ("the phone's auto-exposure and white balance elsewhere (+-0.5 EV, +-15 % per channel), "
                    "compressed frames (JPEG quality 25-60) and sensor noise (sigma 3 levels)")  # fmt: skip
+    WHITE_BALANCE = 0.15  # at severity 1: each channel's gain x0.85 .. x1.15
+    MAX_SEVERITY = _floor(1 / WHITE_BALANCE)
+    SEVERITY_LIMIT = "beyond it a channel's white-balance gain (1 +- 0.15 x severity) would turn negative"
 
     def apply(self, env, rng: np.random.Generator) -> None:
         s = self.severity
-        gains = 2.0 ** _uniform(rng, 0.5 * s) * (1 + _uniform(rng, 0.15 * s, 3))
+        gains = 2.0 ** _uniform(rng, 0.5 * s) * (1 + _uniform(rng, self.WHITE_BALANCE * s, 3))
         quality = int(round(100 - rng.uniform(40, 75) * min(s, 1.0)))
         sigma = 3.0 * s
         noise = np.random.default_rng(rng.integers(2**63))
@@ -248,6 +305,8 @@ class _DepthFault(Condition):
 class DepthLidar(_DepthFault):
     name = "depth_lidar"
     description = "LiDAR-like depth faults every frame: range-dependent noise, holes, bleeding at edges"
+    MAX_SEVERITY = 2.0
+    SEVERITY_LIMIT = "at 2 every depth edge pixel bleeds (half of them at 1): beyond, the share would pass all of them"
     fault = staticmethod(lambda depth, rng, severity: add_depth_faults(depth, rng, severity)[0])
 
 
@@ -255,6 +314,9 @@ class DepthLidar(_DepthFault):
 class DepthReflective(_DepthFault):
     name = "depth_reflective"
     description = "a reflective fixture front: over the middle of the view the depth reads 0.3-1 m too far"
+    LIDAR_RANGE_M = 5.0  # the iPhone Pro LiDAR's stated range
+    MAX_SEVERITY = LIDAR_RANGE_M - 1.0  # a front under 1 m away read up to 1 m x severity too far
+    SEVERITY_LIMIT = "beyond it a reflection from a front 1 m away would read past the LiDAR's 5 m range"
     fault = staticmethod(reflective_depth)
 
 
@@ -266,6 +328,9 @@ class MountOffset(Condition):
     name = "mount"
     description = "the iPhone knocked in its mount: up to 2 mm and 1 degree off (the robot still assumes nominal)"
     METRES, DEGREES = 0.002, 1.0
+    LIP_M = MountDesign.lip / 1000  # how far the clamp's cover reaches over the screen's edge
+    MAX_SEVERITY = _floor(LIP_M / METRES)
+    SEVERITY_LIMIT = "beyond it the phone could slip past the 3 mm lip of the clamp's cover, out of the mount"
 
     def apply(self, env, rng: np.random.Generator) -> None:
         s = self.severity
@@ -287,6 +352,8 @@ class StartNoise(Condition):
     name = "start_noise"
     description = "the robot starts off its evaluation start: base, lift and arm +-3 cm, wrist +-4 degrees"
     METRES, DEGREES = 0.03, 4.0
+    MAX_SEVERITY = _floor(NOMINAL_ARM / METRES)
+    SEVERITY_LIMIT = f"the arm starts {NOMINAL_ARM * 100:g} cm out: beyond it, it would retract past fully in"
 
     def apply(self, env, rng: np.random.Generator) -> None:
         s = self.severity

@@ -10,7 +10,7 @@ import pytest
 
 import sim  # noqa: F401  (first: MuJoCo's GL backend)
 from sim import conditions
-from sim.conditions import episode_env, kelvin_rgb, parse, parse_cell
+from sim.conditions import LAMP_K, Lighting, episode_env, kelvin_rgb, lamp_tint, parse, parse_cell
 from sim.robot_env import StretchEnv
 from stick_data import pose
 
@@ -164,3 +164,101 @@ def test_colour_temperature_is_neutral_at_daylight_and_warm_below():
     assert kelvin_rgb(6500) == pytest.approx([1, 1, 1])
     r, g, b = kelvin_rgb(2700)
     assert r == pytest.approx(1.0, abs=0.05) and r > g > b and b < 0.6
+    assert np.isfinite(kelvin_rgb(1000)).all()
+    with pytest.raises(ValueError, match="colour temperature 500 K is outside 1000-40000 K"):
+        kelvin_rgb(500)
+
+
+@pytest.mark.parametrize("name", conditions.names())
+def test_every_condition_takes_severities_up_to_its_limit_and_refuses_more(name):
+    cls = conditions._REGISTRY[name]
+    assert cls.MAX_SEVERITY >= 1.0 and conditions.make(name, cls.MAX_SEVERITY).severity == cls.MAX_SEVERITY
+    above = cls.MAX_SEVERITY + 0.01
+    with pytest.raises(ValueError, match=rf"condition {name}: severity {above:g} is outside its allowed range "
+                                         rf"0\.\.{cls.MAX_SEVERITY:g} \(.+\)"):  # fmt: skip
+        parse_cell(f"{name}@{above:g}")
+    with pytest.raises(ValueError, match=rf"condition {name}: severity -0.5 is outside"):
+        conditions.make(name, -0.5)
+
+
+def test_the_limits_are_where_a_draw_would_leave_the_physical_range():
+    assert Lighting.MAX_SEVERITY == 2.3  # 4000 - 1300 * 2.3 = 1010 K, just above the fit's 1000 K
+    assert Lighting(Lighting.MAX_SEVERITY).lamp_kelvin_range()[0] >= conditions.KELVIN_FIT[0]
+    assert conditions.CameraShift.MAX_SEVERITY * conditions.CameraShift.WHITE_BALANCE <= 1.0
+    assert conditions.MountOffset.MAX_SEVERITY * conditions.MountOffset.METRES <= 0.003  # the clamp's 3 mm lip
+    noise = conditions.StartNoise
+    assert noise.MAX_SEVERITY * noise.METRES <= conditions.NOMINAL_ARM  # the arm never retracts past 0
+    with pytest.raises(ValueError, match=r"condition lighting: severity 2.5 is outside its allowed range 0\.\.2\.3"):
+        parse_cell("another_day@2.5")
+
+
+def lamp_colours(severity: float, draws: int = 400) -> np.ndarray:
+    rng = np.random.default_rng(7)
+    return np.array([Lighting(severity).lamp_colour(rng) for _ in range(draws)])
+
+
+def test_lamps_are_drawn_warmer_and_cooler_than_the_nominal_lamp():
+    colours = lamp_colours(1.0)
+    assert np.isfinite(colours).all() and (colours > 0).all()
+    blue_over_red = colours[:, 2] / colours[:, 0]  # the gain cancels: the colour temperature alone
+    warmest, coolest = (lamp_tint(k)[2] / lamp_tint(k)[0] for k in LAMP_K)
+    assert warmest == pytest.approx(0.53, abs=0.01) and coolest == pytest.approx(1.50, abs=0.01)
+    assert warmest - 1e-9 <= blue_over_red.min() and blue_over_red.max() <= coolest + 1e-9
+    assert (blue_over_red < 0.9).mean() > 0.2 and (blue_over_red > 1.1).mean() > 0.2  # both sides, often
+    assert blue_over_red.min() < 0.6 and blue_over_red.max() > 1.4  # out to the ends of 2700-6500 K
+    gains = colours[:, 0] / lamp_tint(LAMP_K[0])[0]  # red is 1 in every tint from 2700 K to 6500 K
+    assert 1 / 1.6 - 1e-9 <= gains.min() < 0.7 and 1.5 < gains.max() <= 1.6 + 1e-9
+    assert np.array_equal(lamp_colours(0.0, 5), np.ones((5, 3)))  # severity 0: the nominal lamp
+
+
+def test_lamp_colours_stay_finite_up_to_the_largest_severity():
+    colours = lamp_colours(Lighting.MAX_SEVERITY)
+    assert np.isfinite(colours).all() and (colours[:, :2] > 0).all() and (colours[:, 2] >= 0).all()
+    blue_over_red = colours[:, 2] / colours[:, 0]  # below 1900 K the fit gives no blue at all
+    assert blue_over_red.min() < 0.2 and blue_over_red.max() > 1.6  # past 2700 K and 6500 K, both ways
+    with cell_env(f"lighting@{Lighting.MAX_SEVERITY}") as env:
+        m = env.model
+        diffuse = np.array([m.light_diffuse[m.light(n).id] for n in ("ceiling", "fill")])
+        assert np.isfinite(diffuse).all() and (diffuse >= 0).all() and (diffuse[:, 0] > 0).all()
+        assert np.isfinite(np.asarray(m.vis.headlight.ambient)).all() and min(m.vis.headlight.ambient) >= 0
+
+
+class Extremes:
+    """Stands in for a generator: every uniform draw at one end of its range, the ends given in turn."""
+
+    def __init__(self, *ends: int):
+        self.ends = list(ends)
+
+    def uniform(self, low, high, size=None):
+        picks = [high if self.ends.pop(0) > 0 else low for _ in range(size or 1)]
+        return picks[0] if size is None else np.array(picks)
+
+
+def fixture_touches(env) -> list[str]:
+    """What the fixture touches besides the floor: the robot, a wall, the furniture."""
+    m, d = env.model, env.data
+    fixture = {m.body(b).id for b in env.task.fixture_bodies}
+
+    def root(g: int) -> int:
+        b = m.geom_bodyid[g]
+        while m.body_parentid[b] != 0:
+            b = m.body_parentid[b]
+        return b
+
+    touched = []
+    for c in d.contact[: d.ncon]:
+        for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            if root(a) in fixture and root(b) not in fixture and m.geom(b).name != "floor":
+                touched.append(m.geom(b).name or m.body(root(b)).name)
+    return touched
+
+
+@pytest.mark.parametrize("ends", [(1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)])
+def test_the_fixture_moved_as_far_as_allowed_touches_neither_the_robot_nor_the_room(ends):
+    """The closest scene (pick_place) with the fixture at a corner of its largest move, from every start."""
+    condition = conditions.make("fixture_moved", conditions.FixtureDisplaced.MAX_SEVERITY)
+    with StretchEnv("pick_place", seed=0, rgb_size=SIZE, render=False) as env:
+        condition.apply(env, Extremes(*ends))
+        for start in range(10):
+            env.reset(start)
+            assert fixture_touches(env) == [], (ends, start)
