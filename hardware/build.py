@@ -1,4 +1,5 @@
-"""``hardware build``: every part as STL (mm, on its print face) and STEP, a PNG of each, and of both assemblies.
+"""``hardware build``: every part as STL (mm, on its print face) and STEP, a PNG of each and of both assemblies,
+and ``assembly_robot.stl``: the robot mount as mounted, for checking it against the robot's own meshes.
 
 Needs the ``[hardware]`` extra. Files are written to a temporary name and renamed, so an interrupted build
 leaves no half-written part.
@@ -56,17 +57,23 @@ def context_mesh(kind: str, d: MountDesign = DEFAULT_DESIGN) -> trimesh.Trimesh:
     """What the clamp grips, for the previews: the gripper's body section or a length of the reacher's pole."""
     if kind == "robot":
         gw, gh = d.gripper_section
-        body = trimesh.creation.box(extents=(gw, gh, 120.0))
-        body.apply_translation((0.0, d.gripper_centre_y, 70.0))
+        body = trimesh.creation.box(extents=(gw, gh, 100.0))
+        body.apply_translation((0.0, d.gripper_centre_y, d.collar_z[0] + 50.0))
         return body
     pole = trimesh.creation.cylinder(radius=d.pole_diameter / 2, height=260.0)
     pole.apply_translation((0.0, d.pole_y, -40.0))
     return pole
 
 
+def assembly_mesh(meshes: dict[str, trimesh.Trimesh], phone: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The placed parts and the phone's body as one mesh of separate closed bodies (mm, link_wrist_roll)."""
+    return trimesh.util.concatenate([*meshes.values(), phone])
+
+
 def build(p: Phone, out: str | Path, d: MountDesign = DEFAULT_DESIGN, step: bool = True, png: bool = True,
           only: list[str] | None = None) -> dict:  # fmt: skip
-    """Write the parts for ``p`` into ``out``; returns the manifest (also written as ``parts.json``)."""
+    """Write the parts for ``p`` on the mount variant ``d`` into ``out``; returns the manifest (also written as
+    ``parts.json``). ``assembly_robot.stl`` comes with every build that has all of the robot mount's parts."""
     from build123d import export_step
 
     from . import parts
@@ -78,12 +85,13 @@ def build(p: Phone, out: str | Path, d: MountDesign = DEFAULT_DESIGN, step: bool
     unknown = sorted(set(names) - set(parts.PARTS))
     if unknown:
         raise ValueError(f"unknown part(s) {', '.join(unknown)}; known: {', '.join(parts.PARTS)}")
-    manifest = {"phone": asdict(p), "design": asdict(d), "camera_in_wrist_mm": camera_in_wrist(d).tolist(), "parts": {}}
-    placed = {}
-    for name in progress_bar(names, desc=f"parts for {p.name}", unit="part"):
+    manifest = {"robot": d.robot, "phone": asdict(p), "design": asdict(d),
+                "camera_in_wrist_mm": camera_in_wrist(d).tolist(), "parts": {}}  # fmt: skip
+    placed: dict[str, trimesh.Trimesh] = {}
+    for name in progress_bar(names, desc=f"parts for {p.name} on {d.robot}", unit="part"):
         spec = parts.PARTS[name]
         solid = parts.build_part(name, p, d)
-        placed[name] = to_mesh(parts.in_wrist(name, solid, d))
+        placed.update({n: to_mesh(s) for n, s in parts.placed(name, solid, p, d).items()})
         printable = parts.for_printing(name, solid)
         mesh = to_mesh(printable)
         if not mesh.is_watertight:
@@ -97,10 +105,23 @@ def build(p: Phone, out: str | Path, d: MountDesign = DEFAULT_DESIGN, step: bool
             "quantity": spec.quantity, "material": spec.material, "per_phone": spec.per_phone,
             "size_mm": [round(float(v), 2) for v in mesh.extents], "volume_cm3": round(float(mesh.volume) / 1000, 2),
         }  # fmt: skip
+    phone = phone_mesh(p, d)
+    if set(parts.ASSEMBLIES["robot"]) <= set(names):
+        robot_side = {n: m for n, m in placed.items() if _base_name(n) in parts.ASSEMBLIES["robot"]}
+        whole = assembly_mesh(robot_side, phone)
+        _atomic_write(out / "assembly_robot.stl", lambda tmp: whole.export(tmp, file_type="stl"))
+        manifest["assembly_robot"] = [*robot_side, "phone"]
     if png:
         for kind in ("robot", "stick"):
+            shown = {n: m for n, m in placed.items() if _base_name(n) in parts.ASSEMBLIES[kind]}
             _atomic_write(out / f"assembly_{kind}.png",
-                          lambda tmp, k=kind: render_assembly(placed, phone_mesh(p, d), camera_in_wrist(d), k, p.name, tmp,
-                                                                 context_mesh(k, d)))  # fmt: skip
+                          lambda tmp, k=kind, m=shown: render_assembly(m, phone, camera_in_wrist(d), k,
+                                                                       f"{p.name}, {d.robot}", tmp,
+                                                                       context_mesh(k, d)))  # fmt: skip
     _atomic_write(out / "parts.json", lambda tmp: Path(tmp).write_text(json.dumps(manifest, indent=2)))
     return manifest
+
+
+def _base_name(placed_name: str) -> str:
+    """``knob_1`` -> ``knob``: the part a placed instance is of."""
+    return "knob" if placed_name.startswith("knob_") else placed_name

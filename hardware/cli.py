@@ -1,6 +1,9 @@
-"""``hardware``: build the Stick's and the robot mount's printable parts for a phone, list the phones.
+"""``hardware``: build the Stick's and the robot mount's printable parts for a phone and a robot model, check
+the mount against Hello Robot's meshes, search a robot model's phone pose, list the phones.
 
-hardware build --phone "iPhone 15 Pro" --out parts/15pro
+hardware build --robot stretch3 --phone "iPhone 15 Pro" --out parts/15pro
+hardware check --robot stretch3 --phone "iPhone 15 Pro"
+hardware search --robot stretch3
 hardware phones
 """
 
@@ -10,7 +13,7 @@ import argparse
 import sys
 import time
 
-from .design import DEFAULT_DESIGN, camera_in_wrist
+from .design import DEFAULT_ROBOT, MOUNT_VARIANTS, camera_in_wrist, mount_design
 from .phones import DEFAULT_PHONE, PHONES, phone, with_lens
 
 HARDWARE_EXTRA_HINT = 'the CAD parts need the hardware extra: pip install -e ".[hardware]"'
@@ -27,18 +30,59 @@ def _build(args: argparse.Namespace) -> int:
     except ImportError as e:
         print(f"hardware build: {HARDWARE_EXTRA_HINT} ({e})", file=sys.stderr)
         return 2
+    d = mount_design(args.robot)
     start = time.perf_counter()
     try:
-        manifest = build(p, args.out, step=not args.no_step, png=not args.no_png, only=args.part)
+        manifest = build(p, args.out, d, step=not args.no_step, png=not args.no_png, only=args.part)
     except (ValueError, OSError) as e:
         print(f"hardware build: {e}", file=sys.stderr)
         return 2
-    cam = camera_in_wrist(DEFAULT_DESIGN)[:3, 3]
-    print(f"{p.name}: {len(manifest['parts'])} parts in {args.out} ({time.perf_counter() - start:.1f} s); "
-          f"camera at {cam.round(1).tolist()} mm in link_wrist_roll")  # fmt: skip
+    cam = camera_in_wrist(d)[:3, 3]
+    print(f"{p.name} on {d.robot}: {len(manifest['parts'])} parts in {args.out} ({time.perf_counter() - start:.1f} s); "
+          f"camera at {cam.round(1).tolist()} mm in link_wrist_roll, tilted {d.tilt_deg:g} deg")  # fmt: skip
     for name, info in manifest["parts"].items():
         size = " x ".join(f"{v:.0f}" for v in info["size_mm"])
         print(f"  {info['quantity']} x {name:24s} {info['material']:9s} {size} mm, {info['volume_cm3']:.1f} cm3")
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    try:
+        p = phone(args.phone)
+        from .mount_check import mount_report
+    except ValueError as e:
+        print(f"hardware check: {e}", file=sys.stderr)
+        return 2
+    except ImportError as e:
+        print(f"hardware check: {HARDWARE_EXTRA_HINT} ({e})", file=sys.stderr)
+        return 2
+    report = mount_report(args.robot, p)
+    print(report.text())
+    return 0 if report.passes() else 1
+
+
+def _search(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    try:
+        p = phone(args.phone)
+        from .pose_search import search
+    except ValueError as e:
+        print(f"hardware search: {e}", file=sys.stderr)
+        return 2
+    except ImportError as e:
+        print(f"hardware search: {HARDWARE_EXTRA_HINT} ({e})", file=sys.stderr)
+        return 2
+    grid = [np.arange(lo, hi + step / 2, step) for lo, hi, step in (args.y, args.z, args.tilt)]
+    scores = search(args.robot, p, *grid, margin=args.margin)
+    kept = sum(s.acceptable and s.clearance_mm >= args.margin for s in scores)
+    print(f"{len(scores)} poses, {sum(s.acceptable for s in scores)} acceptable, {kept} with {args.margin:g} mm to "
+          "every link; best first:")  # fmt: skip
+    print("  lens y, z (mm)  tilt  clearance  obstruction  position err  size err")
+    for s in scores[: args.top]:
+        mark = "" if s.acceptable else "  (not acceptable)"
+        print(f"  {s.lens_on_wrist[1]:6.1f} {s.lens_on_wrist[2]:6.1f}  {s.tilt_deg:5.1f}  {s.clearance_mm:7.1f} mm  "
+              f"{100 * s.obstruction:9.2f} %  {100 * s.position_error:10.2f} %  {100 * s.size_error:6.2f} %{mark}")  # fmt: skip
     return 0
 
 
@@ -50,13 +94,19 @@ def _phones(_: argparse.Namespace) -> int:
     return 0
 
 
+def _robot_and_phone(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(MOUNT_VARIANTS),
+                    help=f"the robot model the mount is for (default {DEFAULT_ROBOT})")  # fmt: skip
+    ap.add_argument("--phone", default=DEFAULT_PHONE, help=f"a model from `hardware phones` (default {DEFAULT_PHONE})")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="hardware", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    b = sub.add_parser("build", help="write STL + STEP + PNG of every part for one phone")
-    b.add_argument("--phone", default=DEFAULT_PHONE, help=f"a model from `hardware phones` (default {DEFAULT_PHONE})")
+    b = sub.add_parser("build", help="write STL + STEP + PNG of every part for one phone and robot model")
+    _robot_and_phone(b)
     b.add_argument("--out", required=True, help="output folder")
     b.add_argument("--part", action="append", help="build only this part (repeatable)")
     b.add_argument("--lens-from-top", type=float, help="measured main-lens centre from the top edge (mm)")
@@ -64,6 +114,21 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--no-step", action="store_true", help="skip the STEP files")
     b.add_argument("--no-png", action="store_true", help="skip the previews")
     b.set_defaults(run=_build)
+    c = sub.add_parser("check", help="the robot mount against Hello Robot's meshes: clearance, view, fingertips")
+    _robot_and_phone(c)
+    c.set_defaults(run=_check)
+    s = sub.add_parser("search", help="grid-search a robot model's lens pose against the original's view")
+    _robot_and_phone(s)
+    s.add_argument("--y", type=float, nargs=3, default=(-140.0, -130.0, 2.0), metavar=("FROM", "TO", "STEP"),
+                   help="lens y in link_wrist_roll (mm)")  # fmt: skip
+    s.add_argument("--z", type=float, nargs=3, default=(64.0, 76.0, 2.0), metavar=("FROM", "TO", "STEP"),
+                   help="lens z in link_wrist_roll (mm)")  # fmt: skip
+    s.add_argument("--tilt", type=float, nargs=3, default=(28.0, 32.0, 1.0), metavar=("FROM", "TO", "STEP"),
+                   help="tilt toward the fingers (deg)")  # fmt: skip
+    s.add_argument("--margin", type=float, default=20.0,
+                   help="prefer poses whose phone and clamp keep this far (mm) from every link (default 20)")  # fmt: skip
+    s.add_argument("--top", type=int, default=15, help="how many poses to print")
+    s.set_defaults(run=_search)
     sub.add_parser("phones", help="the phone table").set_defaults(run=_phones)
     args = ap.parse_args(argv)
     return args.run(args)

@@ -37,7 +37,7 @@ from .phones import Phone
 class MountDesign:
     robot: str = "stretch3"  # the robot model the mount is built for (a key of MOUNT_VARIANTS)
     # Where the clamp puts the phone's camera in link_wrist_roll (mm) and how far it leans toward the fingers.
-    lens_on_wrist: tuple[float, float, float] = (0.0, -125.0, 80.0)
+    lens_on_wrist: tuple[float, float, float] = (0.0, -136.0, 70.0)
     tilt_deg: float = 30.0
     lens_standoff: float = 1.0  # the camera's optical centre stands this far proud of the back glass (estimated)
     # Phone clamp
@@ -67,7 +67,7 @@ class MountDesign:
     # body is, so that the grabber's jaws end where the robot's fingers do
     pole_diameter: float = 22.0
     pole_y: float = 0.0
-    pole_z: tuple[float, float] = (55.0, 85.0)
+    pole_z: tuple[float, float] = (60.0, 90.0)  # spans the interface's reach along z, so the riser ends flush with it
     pole_clamp_wall: float = 5.0
 
 
@@ -77,8 +77,15 @@ class MountDesign:
 # frames show them (docs/hardware-search.md).
 MOUNT_VARIANTS: dict[str, MountDesign] = {
     # The standard gripper's body is 43.2 x 55.6 mm (servo below) between its wrist flange and finger pivots.
-    "stretch2": MountDesign(robot="stretch2", lens_on_wrist=(0.0, -90.0, 47.0), tilt_deg=15.0,
-                            gripper_section=(43.2, 55.6), gripper_centre_y=14.3, collar_z=(30.5, 45.0)),  # fmt: skip
+    "stretch2": MountDesign(
+        robot="stretch2",
+        lens_on_wrist=(0.0, -90.0, 47.0),
+        tilt_deg=15.0,
+        gripper_section=(43.2, 55.6),
+        gripper_centre_y=14.3,
+        collar_z=(30.5, 45.0),
+        pole_z=(40.0, 70.0),
+    ),
     "stretch3": MountDesign(),
 }
 DEFAULT_ROBOT = "stretch3"  # the simulated Stretch is a Stretch 3

@@ -25,7 +25,15 @@ from build123d import (
     fillet,
 )
 
-from .design import DEFAULT_DESIGN, MountDesign, interface_in_wrist, lens_in_wrist, phone_box_in_lens, pocket
+from .design import (
+    DEFAULT_DESIGN,
+    MountDesign,
+    frame,
+    interface_in_wrist,
+    lens_in_wrist,
+    phone_box_in_lens,
+    pocket,
+)
 from .phones import Phone
 
 # Fastener holes (mm): clearance for the screw, heat-set insert bores, nut and head pockets.
@@ -169,17 +177,22 @@ def knob(d: MountDesign = DEFAULT_DESIGN) -> Solid:
 # ---------------------------------------------------------------- the clamps that hold the phone (wrist frame)
 
 
-def _interface_riser(d: MountDesign, seat_y: float, seat_z: tuple[float, float]) -> Solid:
-    """The interface plate (on I) joined to a clamp's top face (the strip y = seat_y, z in seat_z) by the convex
-    hull of their side profiles, extruded across the interface's width; M3 insert bores from I."""
+def _interface_riser(d: MountDesign, seat_x: float, seat_y: tuple[float, float], seat_z: tuple[float, float]) -> Solid:
+    """The interface plate (on I) joined to a clamp whose side face lies at x = ``seat_x`` (the strip ``seat_y`` x
+    ``seat_z`` of it): the convex hull of the plate's and the strip's profiles across link_wrist_roll's y-z plane,
+    extruded along x over the plate's width, and a bridge from there to the clamp's face. The phone lies in
+    landscape, so the plate sits beside the camera window, out along the phone's long side; nothing reaches
+    behind the phone clamp's outer face (L's z = -plate), so the riser never meets the phone clamp or the camera
+    bump. M3 insert bores from I."""
     t = interface_in_wrist(d)
     hu, hv = d.interface_half
-    corners = [t @ np.array([su * hu, 0.0, sz, 1.0]) for su in (-1, 1) for sz in (0.0, -d.interface_thickness)]
-    profile = [(c[1], c[2]) for c in corners] + [(seat_y, seat_z[0]), (seat_y, seat_z[1]), (seat_y + 1.0, seat_z[0]),
-                                                 (seat_y + 1.0, seat_z[1])]  # fmt: skip
-    hull = _hull_2d(np.array(profile))
-    face = Plane.YZ * Polygon(*[tuple(p) for p in hull], align=None)
-    part = extrude(face, amount=hv, both=True)
+    corners = [t @ np.array([0.0, sv * hv, sz, 1.0]) for sv in (-1, 1) for sz in (0.0, -d.interface_thickness)]
+    seat = [(y, z) for y in seat_y for z in seat_z]
+    hull = _in_front_of_phone_clamp(_hull_2d(np.array([(c[1], c[2]) for c in corners] + seat)), d)
+    x_near, x_far = sorted((t[0, 3] - hu, t[0, 3] + hu), key=lambda x: abs(x - seat_x))
+    part = _extrude_x(hull, x_near, x_far)
+    bridge = _in_front_of_phone_clamp(_hull_2d(np.array(seat)), d)
+    part += _extrude_x(bridge, x_near + np.sign(x_near - seat_x) * 0.5, seat_x)  # 0.5 mm into the riser
     for x, y in interface_hole_points(d):
         u, v = x - d.interface_at[0], y - d.interface_at[1]
         bore = Solid.make_cylinder(M3_INSERT_BORE / 2, M3_INSERT_DEPTH + 0.5, Plane((u, v, 0.5), z_dir=(0, 0, -1)))
@@ -187,17 +200,56 @@ def _interface_riser(d: MountDesign, seat_y: float, seat_z: tuple[float, float])
     return part
 
 
+def _extrude_x(profile: np.ndarray, x0: float, x1: float) -> Solid:
+    """A (y, z) polygon of link_wrist_roll extruded along x between x0 and x1."""
+    lo, hi = sorted((x0, x1))
+    face = Polygon(*[tuple(q) for q in profile], align=None)
+    return extrude(Plane.YZ.offset(lo) * face, amount=hi - lo)
+
+
+def _in_front_of_phone_clamp(profile: np.ndarray, d: MountDesign) -> np.ndarray:
+    """The part of a convex (y, z) polygon of link_wrist_roll in front of the phone clamp's outer face (L's
+    z <= -plate: that plane contains link_wrist_roll's x axis direction, so it is a line in y-z)."""
+    lens = lens_in_wrist(d)
+    normal = lens[1:3, 2]  # L's z in link_wrist_roll's y-z plane
+    limit = float(normal @ lens[1:3, 3]) - d.plate
+    return _clip_half_plane(profile, normal, limit)
+
+
+def _clip_half_plane(polygon: np.ndarray, normal: np.ndarray, limit: float) -> np.ndarray:
+    """The convex polygon's part where ``normal . p <= limit`` (one Sutherland-Hodgman pass)."""
+    out = []
+    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        da, db = normal @ a - limit, normal @ b - limit
+        if da <= 0:
+            out.append(a)
+        if da * db < 0:
+            out.append(a + (b - a) * da / (da - db))
+    kept = [q for i, q in enumerate(out) if np.linalg.norm(q - out[i - 1]) > 0.01]  # no sliver edges
+    return np.array(kept)
+
+
+def _collar_inner(d: MountDesign) -> tuple[float, float, float]:
+    """The collar's inside (link_wrist_roll): half width, top and bottom y, the TPU pads included."""
+    gw, gh = d.gripper_section
+    return gw / 2 + d.pad, d.gripper_centre_y - gh / 2 - d.pad, d.gripper_centre_y + gh / 2 + d.pad
+
+
+def _side_toward_interface(d: MountDesign) -> float:
+    """-1 or +1: the side (link_wrist_roll x) the interface plate lies on."""
+    return float(np.sign(interface_in_wrist(d)[0, 3]) or 1.0)
+
+
 def robot_clamp(d: MountDesign = DEFAULT_DESIGN) -> Solid:
     """A U collar over the gripper's body (TPU pads inside), open at the bottom where the insert closes it,
-    carrying the interface plate the phone clamp bolts to."""
-    gw, gh = d.gripper_section
-    inner_x = gw / 2 + d.pad
-    y_top = d.gripper_centre_y - gh / 2 - d.pad
-    y_bottom = d.gripper_centre_y + gh / 2 + d.pad
+    carrying the interface plate the phone clamp bolts to on a riser from its upper side wall."""
+    inner_x, y_top, y_bottom = _collar_inner(d)
     w = d.collar_wall
     collar = box((-inner_x - w, inner_x + w), (y_top - w, y_bottom), d.collar_z)
     collar -= box((-inner_x, inner_x), (y_top, y_bottom + 1), (d.collar_z[0] - 1, d.collar_z[1] + 1))
-    part = collar + _interface_riser(d, y_top - w, d.collar_z)
+    side = _side_toward_interface(d)
+    seat_x = side * (inner_x + w / 2)  # half into the wall, so the bridge fuses with it
+    part = collar + _interface_riser(d, seat_x, (y_top - w, (y_top + y_bottom) / 2), d.collar_z)
     for x in (-inner_x - w / 2, inner_x + w / 2):  # M5 heat-set inserts in the legs' ends, for the insert's bolts
         bore = Solid.make_cylinder(M5_INSERT_BORE / 2, M5_INSERT_DEPTH,
                                    Plane((x, y_bottom + 0.01, sum(d.collar_z) / 2), z_dir=(0, -1, 0)))  # fmt: skip
@@ -207,9 +259,7 @@ def robot_clamp(d: MountDesign = DEFAULT_DESIGN) -> Solid:
 
 def robot_clamp_insert(d: MountDesign = DEFAULT_DESIGN) -> Solid:
     """The bar that closes the collar under the gripper: two M5 screws pull it (and its pad) against the body."""
-    gw, gh = d.gripper_section
-    inner_x = gw / 2 + d.pad
-    y0 = d.gripper_centre_y + gh / 2 + d.pad
+    inner_x, _, y0 = _collar_inner(d)
     w = d.collar_wall
     part = box((-inner_x - w, inner_x + w), (y0, y0 + w), d.collar_z)
     for x in (-inner_x - w / 2, inner_x + w / 2):
@@ -233,13 +283,16 @@ def robot_clamp_insert_pad(d: MountDesign = DEFAULT_DESIGN) -> Solid:
     return box((-gw / 2, gw / 2), (y0, y0 + d.pad), (d.collar_z[0] + 1.0, d.collar_z[1] - 1.0))
 
 
+POLE_FLANGE = 11.0  # flange beyond the clamp's wall each side, for the M5 bolts (their heads clear the riser)
+
+
 def _pole_clamp_half(d: MountDesign, upper: bool) -> Solid:
     r = d.pole_diameter / 2
     w = d.pole_clamp_wall
     y = (d.pole_y - r - w, d.pole_y) if upper else (d.pole_y, d.pole_y + r + w)
-    half = box((-r - w - 9.0, r + w + 9.0), y, d.pole_z)  # 9 mm flanges each side for the M5 bolts
+    half = box((-r - w - POLE_FLANGE, r + w + POLE_FLANGE), y, d.pole_z)
     half -= cylinder(r, (d.pole_z[0] - 1, d.pole_z[1] + 1), 0.0, d.pole_y)
-    for x in (-r - w - 4.5, r + w + 4.5):
+    for x in (-r - w - 5.5, r + w + 5.5):
         for z in (d.pole_z[0] + 7.5, d.pole_z[1] - 7.5):
             hole = Solid.make_cylinder(
                 M5_CLEAR / 2, 2 * (r + w) + 2, Plane((x, d.pole_y - r - w - 1, z), z_dir=(0, 1, 0))
@@ -252,10 +305,11 @@ def _pole_clamp_half(d: MountDesign, upper: bool) -> Solid:
 
 
 def grabber_clamp_top(d: MountDesign = DEFAULT_DESIGN) -> Solid:
-    """Upper half of the clamp on the reacher-grabber's pole, carrying the same interface as the robot clamp, so
-    the phone sits on the Stick exactly as on the robot."""
-    r = d.pole_diameter / 2
-    return _pole_clamp_half(d, upper=True) + _interface_riser(d, d.pole_y - r - d.pole_clamp_wall, d.pole_z)
+    """Upper half of the clamp on the reacher-grabber's pole, carrying the same interface as the robot clamp on a
+    riser from its flange's end, so the phone sits on the Stick exactly as on the robot."""
+    r, w = d.pole_diameter / 2, d.pole_clamp_wall
+    seat_x = _side_toward_interface(d) * (r + w + POLE_FLANGE - 0.5)
+    return _pole_clamp_half(d, upper=True) + _interface_riser(d, seat_x, (d.pole_y - r - w, d.pole_y), d.pole_z)
 
 
 def grabber_clamp_bottom(d: MountDesign = DEFAULT_DESIGN) -> Solid:
@@ -305,8 +359,8 @@ class PartSpec:
     material: str
     build: Callable[[Phone, MountDesign], Solid]
     placement: str  # "lens" (built in L), "wrist" (built in link_wrist_roll / the Stick's W) or "free"
-    # rotations about x, y, z (deg) onto the bed; the two clamps with a riser stand on their collar's far end face,
-    # where collar and riser end flush
+    # rotations about x, y, z (deg) onto the bed; the two clamps with a riser stand on the end face where collar and
+    # riser end flush: the robot clamp on its wrist end, the grabber clamp on its jaw end
     print_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     per_phone: bool = False
 
@@ -321,7 +375,7 @@ PARTS: dict[str, PartSpec] = {
         PartSpec("phone_clamp_bottom", 2, "PLA/PETG", phone_clamp_bottom, "lens", per_phone=True),
         PartSpec("phone_clamp_top", 2, "PLA/PETG", phone_clamp_top, "lens", per_phone=True),
         PartSpec("knob", 4, "PLA/PETG", _universal(knob), "free"),
-        PartSpec("robot_clamp", 1, "PETG", _universal(robot_clamp), "wrist", (180.0, 0.0, 0.0)),
+        PartSpec("robot_clamp", 1, "PETG", _universal(robot_clamp), "wrist"),
         PartSpec("robot_clamp_insert", 1, "PETG", _universal(robot_clamp_insert), "wrist"),
         PartSpec("robot_clamp_pad", 1, "TPU 95A", _universal(robot_clamp_pad), "wrist"),
         PartSpec("robot_clamp_insert_pad", 1, "TPU 95A", _universal(robot_clamp_insert_pad), "wrist"),
@@ -343,6 +397,39 @@ def in_wrist(name: str, solid: Solid, d: MountDesign = DEFAULT_DESIGN) -> Solid:
     return located(solid, lens_in_wrist(d)) if PARTS[name].placement == "lens" else solid
 
 
+# What each assembly is made of: the robot mount and the Stick share the phone clamp and its knobs.
+ASSEMBLIES: dict[str, tuple[str, ...]] = {
+    "robot": ("phone_clamp_bottom", "phone_clamp_top", "knob", "robot_clamp", "robot_clamp_insert", "robot_clamp_pad",
+              "robot_clamp_insert_pad"),
+    "stick": ("phone_clamp_bottom", "phone_clamp_top", "knob", "grabber_clamp_top", "grabber_clamp_bottom"),
+}  # fmt: skip
+
+
+def knob_seats(p: Phone, d: MountDesign = DEFAULT_DESIGN) -> list[np.ndarray]:
+    """4x4 (mm, link_wrist_roll) of each knob of one phone clamp: on the cover's ears, nut side down."""
+    top = p.depth + d.cover + 2.0  # the cover's ear blocks stand 2 mm proud of it
+    return [lens_in_wrist(d) @ frame(np.eye(3), (x, y, top)) for x, y in _ears(p, d)]
+
+
+def placed(name: str, solid: Solid, p: Phone, d: MountDesign = DEFAULT_DESIGN) -> dict[str, Solid]:
+    """Part ``name`` (from :func:`build_part`) as it sits in an assembly, in link_wrist_roll: one instance, or
+    ``knob_1`` and ``knob_2`` on the phone clamp's ears."""
+    if name == "knob":
+        return {f"knob_{i}": located(solid, seat) for i, seat in enumerate(knob_seats(p, d), start=1)}
+    return {name: in_wrist(name, solid, d)}
+
+
+def assembly(kind: str, p: Phone, d: MountDesign = DEFAULT_DESIGN) -> dict[str, Solid]:
+    """Every printed part of the ``"robot"`` mount or the ``"stick"``, each placed in link_wrist_roll (W on the
+    Stick)."""
+    if kind not in ASSEMBLIES:
+        raise ValueError(f"assembly must be one of {sorted(ASSEMBLIES)}, got {kind!r}")
+    out: dict[str, Solid] = {}
+    for name in ASSEMBLIES[kind]:
+        out.update(placed(name, build_part(name, p, d), p, d))
+    return out
+
+
 def for_printing(name: str, solid: Solid) -> Solid:
     """``solid`` turned onto its print face and moved onto the bed (z >= 0, centred in x and y)."""
     rx, ry, rz = PARTS[name].print_pose
@@ -351,4 +438,14 @@ def for_printing(name: str, solid: Solid) -> Solid:
     return shaped.moved(Location((-(bb.min.X + bb.max.X) / 2, -(bb.min.Y + bb.max.Y) / 2, -bb.min.Z)))
 
 
-__all__ = ["PARTS", "PartSpec", "build_part", "for_printing", "in_wrist"]
+__all__ = [
+    "ASSEMBLIES",
+    "PARTS",
+    "PartSpec",
+    "assembly",
+    "build_part",
+    "for_printing",
+    "in_wrist",
+    "knob_seats",
+    "placed",
+]

@@ -53,28 +53,20 @@ def render_part(mesh, name: str, path, size_px: int = 480) -> None:
     plt.close(fig)
 
 
-ASSEMBLIES = {
-    "robot": ("phone_clamp_bottom", "phone_clamp_top", "robot_clamp", "robot_clamp_insert", "robot_clamp_pad",
-              "robot_clamp_insert_pad"),
-    "stick": ("phone_clamp_bottom", "phone_clamp_top", "grabber_clamp_top", "grabber_clamp_bottom"),
-}  # fmt: skip
-
-
 # link_wrist_roll turned half a turn about z for the picture, so that the phone's lens end (-y) is up.
 UPRIGHT = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
 def render_assembly(placed: dict, phone, camera: np.ndarray, kind: str, phone_name: str, path, context=None,
                     size_px: int = 640) -> None:  # fmt: skip
-    """The phone in its clamp on the robot's wrist (``kind="robot"``) or on the Stick's pole (``"stick"``),
-    in link_wrist_roll with the camera's optical axis drawn toward the fingers; ``context``: a mesh drawn
-    translucent (the gripper's body, the pole)."""
+    """The phone in its clamp on the robot's wrist (``kind="robot"``) or on the Stick's pole (``"stick"``):
+    ``placed``, the assembly's meshes in link_wrist_roll, drawn with the camera's optical axis toward the
+    fingers; ``context``: a mesh drawn translucent (the gripper's body, the pole)."""
     fig = plt.figure(figsize=(size_px / 100, size_px / 100), dpi=100)
     ax = fig.add_subplot(projection="3d", computed_zorder=False)
     ax.view_init(elev=15, azim=-130, vertical_axis="y")
     pts = []
-    for mesh, colour, alpha in [(phone, COLOURS["phone"], 0.5)] + [(placed[n], _colour(n), 1.0) for n in ASSEMBLIES[kind]
-                                                                   if n in placed]:  # fmt: skip
+    for mesh, colour, alpha in [(phone, COLOURS["phone"], 0.5)] + [(m, _colour(n), 1.0) for n, m in placed.items()]:
         shown = mesh.copy().apply_transform(UPRIGHT)
         _add(ax, shown, colour, alpha)
         pts.append(shown.vertices)

@@ -1,5 +1,6 @@
 """The printed parts: watertight meshes of the specified size, every phone in its pocket with the documented
-clearance, a clear camera view, and the robot mount's geometry putting the camera where DOBBE_MOUNT says."""
+clearance, a clear camera view, the robot mount's geometry putting the camera where each robot model's mount
+(``hardware.MOUNTS``) says, and ``hardware build`` writing them and the mount as assembled."""
 
 from __future__ import annotations
 
@@ -10,18 +11,22 @@ import pytest
 
 pytest.importorskip("build123d")
 
-from hardware import DOBBE_MOUNT  # noqa: E402
+from hardware import mount_for  # noqa: E402
 from hardware import parts as hp  # noqa: E402
 from hardware.build import to_mesh  # noqa: E402
+from hardware.clearance import pixel_rays, view_in_wrist  # noqa: E402
 from hardware.design import DEFAULT_DESIGN as D  # noqa: E402
-from hardware.design import interface_in_lens, phone_box_in_lens, pocket  # noqa: E402
+from hardware.design import MOUNT_VARIANTS, interface_in_wrist, phone_box_in_lens, pocket  # noqa: E402
 from hardware.phones import PHONES, phone  # noqa: E402
+from stick_data.pose import ARKIT_IN_CAMERA_LINK  # noqa: E402
+
+ROBOTS = sorted(MOUNT_VARIANTS)
 
 
 @cache
-def mesh(name: str, phone_name: str = "iPhone 15 Pro"):
+def mesh(name: str, phone_name: str = "iPhone 15 Pro", robot: str = D.robot):
     """Part ``name`` tessellated in its placement frame (L or link_wrist_roll), built once per session."""
-    return to_mesh(hp.build_part(name, phone(phone_name), D))
+    return to_mesh(hp.build_part(name, phone(phone_name), MOUNT_VARIANTS[robot]))
 
 
 def ray_distance(m, origin, direction) -> float:
@@ -108,12 +113,20 @@ def test_clamp_leaves_the_camera_and_lidar_a_clear_view(name):
         assert ray_distance(m, cam_in_l, d) == np.inf
     lidar = np.array([p.lidar_from_top - p.lens_from_top, p.lens_from_side - p.lidar_from_side, -0.5])
     assert ray_distance(m, lidar, [0, 0, -1]) == np.inf
-    # and nothing of the robot clamp is in the view either (it is built in link_wrist_roll)
-    cam = DOBBE_MOUNT.transform()
-    origin = cam[:3, 3] * 1000
-    rc = mesh("robot_clamp")
-    for d in _camera_rays():
-        assert ray_distance(rc, origin, cam[:3, :3] @ d) == np.inf
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_no_clamp_is_in_the_cameras_view(robot):
+    """The robot clamp's and the grabber clamp's risers reach the phone beside its camera, out of the 67 x 52 degree
+    landscape view (rays through every pixel centre of a 64 x 48 image and along its four edges)."""
+    n = view_in_wrist(MOUNT_VARIANTS[robot])
+    rays = pixel_rays(64, 48)
+    edges = np.vstack([rays[0], rays[-1], rays[:, 0], rays[:, -1], pixel_rays(2, 2).reshape(-1, 3)])
+    dirs = np.vstack([rays.reshape(-1, 3), edges]) @ n[:3, :3].T
+    origins = np.broadcast_to(n[:3, 3], dirs.shape)
+    for name in ("robot_clamp", "robot_clamp_insert", "grabber_clamp_top", "grabber_clamp_bottom"):
+        m = mesh(name, robot=robot)
+        assert not m.ray.intersects_any(origins, dirs).any(), name
 
 
 def _plane_vertices_circle_centre(m, plane_point, normal, centre, radius) -> np.ndarray:
@@ -137,28 +150,22 @@ def _kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return t
 
 
-@pytest.mark.parametrize("name", ["iPhone 13 Pro", "iPhone 15 Pro", "iPhone 16 Pro Max"])
-def test_robot_mount_geometry_puts_the_camera_at_dobbe_mount(name):
+@pytest.mark.parametrize(("robot", "name"), [("stretch3", "iPhone 13 Pro"), ("stretch3", "iPhone 16 Pro Max"),
+                                             ("stretch2", "iPhone 15 Pro")])  # fmt: skip
+def test_robot_mount_geometry_puts_the_camera_where_the_mount_says(robot, name):
     """Measured on the meshes alone: the robot clamp's four M3 bores fix the phone clamp; its pocket's floor, top
     stop and lens-edge wall fix the phone; the phone's lens offsets (table) fix the camera."""
-    p = phone(name)
-    clamp, rc = mesh("phone_clamp_bottom", name), mesh("robot_clamp")
+    p, d, mount = phone(name), MOUNT_VARIANTS[robot], mount_for(robot)
+    clamp, rc = mesh("phone_clamp_bottom", name, robot), mesh("robot_clamp", robot=robot)
     # 1. the M3 holes on the phone clamp's outer face (L frame), and the robot clamp's bores (wrist frame)
-    z_face = np.array([0.0, 0.0, -D.plate])
-    holes_l = np.array([_plane_vertices_circle_centre(clamp, z_face, np.array([0, 0, 1.0]), np.array([x, y, -D.plate]),
-                                                      hp.M3_CLEAR / 2) for x, y in hp.interface_hole_points(D)])  # fmt: skip
-    nominal_i = DOBBE_MOUNT.transform().copy()
-    nominal_i[:3, 3] *= 1000
-    nominal_i = (
-        nominal_i
-        @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, D.lens_standoff], [0, 0, 0, 1]])
-        @ interface_in_lens(D)
-    )
-    n_w = nominal_i[:3, 2]
+    z_face = np.array([0.0, 0.0, -d.plate])
+    holes_l = np.array([_plane_vertices_circle_centre(clamp, z_face, np.array([0, 0, 1.0]), np.array([x, y, -d.plate]),
+                                                      hp.M3_CLEAR / 2) for x, y in hp.interface_hole_points(d)])  # fmt: skip
+    nominal_i = interface_in_wrist(d)  # only a guess of where to look for the bores
     bores_w = []
-    for x, y in hp.interface_hole_points(D):
-        guess = nominal_i @ np.array([x - D.interface_at[0], y - D.interface_at[1], 0.0, 1.0])
-        bores_w.append(_plane_vertices_circle_centre(rc, guess[:3], n_w, guess[:3], hp.M3_INSERT_BORE / 2))
+    for x, y in hp.interface_hole_points(d):
+        guess = nominal_i @ np.array([x - d.interface_at[0], y - d.interface_at[1], 0.0, 1.0])
+        bores_w.append(_plane_vertices_circle_centre(rc, guess[:3], nominal_i[:3, 2], guess[:3], hp.M3_INSERT_BORE / 2))
     t_w_l = _kabsch(holes_l, np.array(bores_w))
     # 2. the pocket's datum faces, by rays from inside the pocket (L frame)
     (x0, _), (_, y1), _ = phone_box_in_lens(p)
@@ -167,21 +174,25 @@ def test_robot_mount_geometry_puts_the_camera_at_dobbe_mount(name):
     stop = np.array([0.0, -20.0, 2.0])
     stop = stop + ray_distance(clamp, stop, [-1, 0, 0]) * np.array([-1, 0, 0])
     side_x = next(x for x in np.arange(x0 + 20, x0 + 85, 1.0)
-                  if all(abs(x + p.lens_from_top - b.from_top) > b.length / 2 + D.button_margin + 1 for b in p.buttons))  # fmt: skip
+                  if all(abs(x + p.lens_from_top - b.from_top) > b.length / 2 + d.button_margin + 1 for b in p.buttons))  # fmt: skip
     side = np.array([side_x, 0.0, 2.0])
     side = side + ray_distance(clamp, side, [0, 1, 0]) * np.array([0, 1, 0])
     normal = np.cross(floor[1] - floor[0], floor[2] - floor[0])
     normal /= np.linalg.norm(normal) * np.sign(normal[2])
     # the phone rests on the floor, centred between the walls and the clearance off the top stop
-    lens_l = np.array([stop[0] + D.clearance + p.lens_from_top, side[1] - D.clearance - p.lens_from_side, floor[0][2]])
-    camera_l = lens_l - D.lens_standoff * normal
+    lens_l = np.array([stop[0] + d.clearance + p.lens_from_top, side[1] - d.clearance - p.lens_from_side, floor[0][2]])
+    camera_l = lens_l - d.lens_standoff * normal
     camera_w = (t_w_l @ np.append(camera_l, 1.0))[:3] / 1000.0
-    np.testing.assert_allclose(camera_w, DOBBE_MOUNT.xyz, atol=0.0005)
-    # orientation: the floor's normal and the stop's direction, carried by the measured registration
+    np.testing.assert_allclose(camera_w, mount.xyz, atol=0.0005)
+    # orientation: the floor's normal and the stop's direction give ARKit's frame C, the camera link S turned
     axes_l = np.column_stack([[1.0, 0, 0], np.cross(normal, [1.0, 0, 0]), normal])
     r_w = t_w_l[:3, :3] @ axes_l
-    angle = np.degrees(np.arccos(np.clip((np.trace(r_w.T @ DOBBE_MOUNT.rotation()) - 1) / 2, -1, 1)))
+    expected = mount.rotation() @ ARKIT_IN_CAMERA_LINK
+    angle = np.degrees(np.arccos(np.clip((np.trace(r_w.T @ expected) - 1) / 2, -1, 1)))
     assert angle < 0.1
+    # landscape: the phone's long side (C's x) runs along link_wrist_roll's -x, its lens edge (C's y) points down
+    np.testing.assert_allclose(r_w[:, 0], [-1.0, 0.0, 0.0], atol=1e-3)
+    assert r_w[1, 1] > 0.85
 
 
 def test_every_listed_phone_builds_a_valid_clamp():
@@ -207,7 +218,41 @@ def test_hardware_build_writes_stl_step_and_previews(tmp_path, capsys):
     np.testing.assert_allclose(sorted(trimesh.load(out / "robot_clamp_insert_pad.stl").extents),
                                sorted((D.gripper_section[0], D.pad, D.collar_z[1] - D.collar_z[0] - 2.0)), atol=0.01)  # fmt: skip
     assert (out / "assembly_robot.png").exists() and (out / "assembly_stick.png").exists()
-    assert "iPhone 16 Pro: 2 parts" in capsys.readouterr().out
+    assert not (out / "assembly_robot.stl").exists()  # only a build with every robot-side part has the assembly
+    assert f"iPhone 16 Pro on {D.robot}: 2 parts" in capsys.readouterr().out
+
+
+def test_hardware_build_writes_the_robot_mount_as_assembled(tmp_path, capsys):
+    """``assembly_robot.stl``: every printed robot-side part and the phone, separate closed bodies where they sit
+    in link_wrist_roll (mm)."""
+    import trimesh
+
+    from hardware.build import phone_mesh
+    from hardware.cli import main
+    from hardware.design import lens_in_wrist
+
+    p, d = phone("iPhone 15 Pro"), MOUNT_VARIANTS["stretch2"]
+    out = tmp_path / "s2"
+    robot_side = [a for name in hp.ASSEMBLIES["robot"] for a in ("--part", name)]
+    assert main(["build", "--robot", "stretch2", "--phone", p.name, "--out", str(out), "--no-step", "--no-png",
+                 *robot_side]) == 0  # fmt: skip
+    assert "iPhone 15 Pro on stretch2: 7 parts" in capsys.readouterr().out
+    bodies = trimesh.load(out / "assembly_robot.stl").split(only_watertight=False)
+    assert len(bodies) == 9 and all(b.is_watertight for b in bodies)  # 6 parts, the knob twice, the phone
+    # the same solids as the printed files, the knob twice, and the phone's body where the design puts it
+    printed = {n: trimesh.load(out / f"{n}.stl").volume for n in hp.ASSEMBLIES["robot"]}
+    phone_box = phone_mesh(p, d)
+    expected = [*printed.values(), printed["knob"], phone_box.volume]
+    np.testing.assert_allclose(sorted(b.volume for b in bodies), sorted(expected), rtol=1e-6)
+    box = next(b for b in bodies if abs(b.volume - phone_box.volume) < 1e-3)
+    np.testing.assert_allclose(box.bounds, phone_box.bounds, atol=1e-3)
+    # the knobs stand on the cover's ears, above the screen (L's z), either side of the pocket
+    to_lens = np.linalg.inv(lens_in_wrist(d))
+    knobs = [b.copy().apply_transform(to_lens) for b in bodies if abs(b.volume - printed["knob"]) < 1e-3]
+    assert len(knobs) == 2
+    for k in knobs:
+        assert k.bounds[0][2] == pytest.approx(p.depth + d.cover + 2.0, abs=1e-3)
+    assert sorted(k.centroid[1] < 0 for k in knobs) == [False, True]
 
 
 def test_hardware_build_refuses_an_unknown_phone(tmp_path, capsys):
@@ -237,11 +282,12 @@ def test_full_build_for_three_phones(tmp_path, name):
 
 @pytest.mark.parametrize(
     ("name", "min_area"),
-    [("phone_clamp_bottom", 4000.0), ("phone_clamp_top", 1000.0), ("robot_clamp", 700.0), ("grabber_clamp_top", 600.0),
-     ("knob", 400.0), ("tip_mould", 1000.0), ("robot_clamp_pad", 250.0)],
+    [("phone_clamp_bottom", 4000.0), ("phone_clamp_top", 1000.0), ("robot_clamp", 2000.0),
+     ("grabber_clamp_top", 1000.0), ("knob", 400.0), ("tip_mould", 1000.0), ("robot_clamp_pad", 250.0)],
 )  # fmt: skip
 def test_parts_lie_on_a_flat_print_face(name, min_area):
-    """mm^2 of face on the bed: the phone clamp on its back plate, the clamps on their collar's end face."""
+    """mm^2 of face on the bed: the phone clamp on its back plate, the clamps on the collar's end face that their
+    riser ends flush with."""
     printed = to_mesh(hp.for_printing(name, hp.build_part(name, phone("iPhone 15 Pro"), D)))
     assert printed.bounds[0][2] == pytest.approx(0.0, abs=1e-6)
     on_bed = (np.abs(printed.triangles_center[:, 2]) < 1e-3) & (printed.face_normals[:, 2] < -0.999)
