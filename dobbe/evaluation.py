@@ -1,6 +1,7 @@
 """``dobbe eval``: a checkpoint run by ``robot-server`` on the simulated Stretch from the 10 evaluation starts
 (``sim.robot_env.EVAL_STARTS``), for one or more scene seeds. Every episode goes through the robot server's
-real loop (preprocessing, P.T conversion, safety, IK, synchronous moves) and is logged under ``out``."""
+real loop (preprocessing, P.T conversion, safety, IK, synchronous moves) and is logged under ``out``, beside a
+``run.json`` per seed that names the backend that ran the policy (``robot_server.runner.write_run_file``)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ class Episode:
     result: EpisodeResult
     log: Path | None  # the episode's .r3d
     base_pose: np.ndarray  # robot base in the world: maps the logged root-frame camera path into the scene
+    policy: dict | None = None  # what computed the actions (robot_server.runner.policy_record)
 
     @property
     def world_path(self) -> np.ndarray:
@@ -30,7 +32,7 @@ def evaluate(checkpoint: str | Path, task: str, seeds: tuple[int, ...] = (0,), s
              out: Path | None = None, rgb_size: tuple[int, int] = (640, 480), backend: str = "auto",
              safety: dict | None = None, depth_faults: str | None = None,
              progress: bool = True) -> list[Episode]:  # fmt: skip
-    from robot_server.runner import build_session, run_one
+    from robot_server.runner import build_session, policy_record, run_one, write_run_file
 
     episodes: list[Episode] = []
     for seed in seeds:
@@ -40,10 +42,13 @@ def evaluate(checkpoint: str | Path, task: str, seeds: tuple[int, ...] = (0,), s
                "record": log_dir is not None, "sim_depth_faults": depth_faults}  # fmt: skip
         session = build_session(cfg)
         try:
+            if log_dir is not None:
+                write_run_file(log_dir, cfg, session.policy)
+            provenance = policy_record(session.policy)
             for i in range(starts):
                 r = run_one(session, i, i)
                 log = log_dir / f"episode_{i:03d}.r3d" if log_dir else None
-                episodes.append(Episode(seed, r, log, session.robot.env.base_pose.copy()))
+                episodes.append(Episode(seed, r, log, session.robot.env.base_pose.copy(), provenance))
                 if progress:
                     print(f"  seed {seed} start {i}: {'success' if r.success else 'failure'} ({r.end_reason}, "
                           f"{r.steps} steps, {r.seconds:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip

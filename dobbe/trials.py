@@ -6,6 +6,10 @@ Episode i of a cell starts from evaluation start ``i % 10`` and meets the condit
 i)``, so the 10 starts are cycled with a new draw each time, and two checkpoints meet the same days. Each
 episode's result is written to ``out/CELL/episode_NNN.json`` as it finishes: a rerun skips what is done (an
 interrupted evaluation resumes), and episodes run in parallel processes (``workers``).
+
+The policy is loaded once here first, so ``auto`` is resolved once and every worker runs the backend it chose;
+``out/run.json`` records, per cell, that backend, its ``policy-quantize`` report and the checkpoint's SHA-256, and
+a rerun that would run a cell on another backend is refused: one cell's episodes are all of one backend.
 """
 
 from __future__ import annotations
@@ -31,6 +35,24 @@ RUN_FILE = "run.json"
 # The harder default evaluation: today's recipe (dobbe demo) lands between 40 % and 80 % on it (docs/results.md),
 # so it has room above and below, unlike the nominal starts where every variant scores 10/10.
 HARDER_TASK, HARDER_CELL = "drawer_open", "lighting"
+
+
+class CellResults(dict):
+    """Per cell, its episodes' results (oldest first); ``policy``: per cell, what ran them (``run.json``'s record)."""
+
+    def __init__(self, results: dict[str, list[dict]], policy: dict[str, dict]):
+        super().__init__(results)
+        self.policy = policy
+
+
+@dataclass(frozen=True)
+class CellRate(Rate):
+    """A cell's rate and the policy record of the backend its episodes ran on."""
+
+    policy: dict | None = None
+
+    def as_dict(self) -> dict:
+        return {**super().as_dict(), "policy": self.policy}
 
 
 @dataclass(frozen=True)
@@ -61,35 +83,76 @@ def cell_dir(out: Path, cell: str) -> Path:
     return out / cell.replace("/", "_")
 
 
-def _claim_run(out: Path, checkpoint: Path, task: str, seed: int, rgb_size: tuple[int, int]) -> None:
-    """Results in ``out`` are only ever of one checkpoint, task, scene and camera size."""
-    run = {"checkpoint": checkpoint_id(checkpoint), "task": task, "seed": seed, "rgb_size": list(rgb_size)}
+def _claim_run(out: Path, checkpoint: Path, task: str, seed: int, rgb_size: tuple[int, int], cells: list[str],
+               used: dict) -> dict[str, dict]:  # fmt: skip
+    """Results in ``out`` are only ever of one checkpoint, task, scene and camera size, and each cell's of one
+    backend: ``used`` (``robot_server.runner.policy_record``) is recorded for the cells that have none yet, and a
+    cell recorded with another backend is refused. Returns the record of each of ``cells``."""
+    identity = {"checkpoint": checkpoint_id(checkpoint), "task": task, "seed": seed, "rgb_size": list(rgb_size)}
     f = out / RUN_FILE
-    if f.is_file():
-        old = json.loads(f.read_text())
-        if old != run:
-            raise ValueError(f"{f}: results of another evaluation ({old}); pass another --out or delete it")
-        return
+    run = json.loads(f.read_text()) if f.is_file() else dict(identity)
+    old = {key: run.get(key) for key in identity}
+    if old != identity:
+        raise ValueError(f"{f}: results of another evaluation ({old}); pass another --out or delete it")
+    recorded = run.setdefault("cells", {})
+    for cell in cells:
+        if cell in recorded:
+            _same_backend(f, cell, recorded[cell], used)
+        else:
+            _unrecorded_episodes(out, cell, used)
+            recorded[cell] = used
     write_bytes_atomic(f, json.dumps(run, indent=1).encode())
+    return {cell: recorded[cell] for cell in cells}
 
 
-_WORKER: dict = {}  # per process: the loaded policy and the kinematics, reused by every episode
+def _same_backend(where: Path, cell: str, recorded: dict, used: dict) -> None:
+    if recorded.get("backend") != used["backend"]:
+        raise ValueError(f"{where}: cell {cell!r} was run with backend {recorded.get('backend')} "
+                         f"({recorded.get('precision')}); this evaluation would run {used['backend']} "
+                         f"({used['precision']}): resume it with --backend {recorded.get('backend')}, or pass another "
+                         "--out")  # fmt: skip
+
+
+def _unrecorded_episodes(out: Path, cell: str, used: dict) -> None:
+    """A cell without a record (run before backends were recorded, or its run.json lost): an episode of it on disk
+    that names another backend is refused; those naming none cannot be checked, and are counted as ``used``'s."""
+    unnamed = 0
+    for f in sorted(cell_dir(out, cell).glob("episode_*.json")):
+        named = json.loads(f.read_text()).get("backend")
+        if named is None:
+            unnamed += 1
+        elif named != used["backend"]:
+            raise ValueError(f"{f}: cell {cell!r} has an episode run with backend {named}; this evaluation would run "
+                             f"{used['backend']}: resume it with --backend {named}, or pass another --out")  # fmt: skip
+    if unnamed:
+        print(f"{out}: cell {cell!r}: the backend of its {unnamed} earlier episodes was not recorded; they are "
+              f"counted as {used['backend']} ({used['precision']})", file=sys.stderr)  # fmt: skip
+
+
+_WORKER: dict = {}  # per process: the loaded policy (under "key": checkpoint, backend) and the kinematics
 
 
 def _worker_init() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # one process per core: no thread oversubscription
 
 
-def _shared(checkpoint: str, backend: str):
-    key = (checkpoint, backend)
-    if key not in _WORKER:
-        from robot_server.kinematics import StretchKinematics
-        from robot_server.runner import build_policy
+def _load_policy(checkpoint: str, backend: str):
+    """The policy as every episode runs it, kept for this process's episodes under the backend it really runs."""
+    from robot_server.runner import build_policy
 
-        _WORKER.clear()
-        _WORKER[key] = (build_policy({"policy": checkpoint, "policy_backend": backend, "threads": 1}),
-                        StretchKinematics())  # fmt: skip
-    return _WORKER[key]
+    acting = build_policy({"policy": checkpoint, "policy_backend": backend, "threads": 1})
+    _WORKER.update(key=(checkpoint, acting.backend), policy=acting)
+    return acting
+
+
+def _shared(checkpoint: str, backend: str):
+    if _WORKER.get("key") != (checkpoint, backend):
+        _load_policy(checkpoint, backend)
+    if "kinematics" not in _WORKER:
+        from robot_server.kinematics import StretchKinematics
+
+        _WORKER["kinematics"] = StretchKinematics()
+    return _WORKER["policy"], _WORKER["kinematics"]
 
 
 def run_episode(job: EpisodeJob) -> dict:
@@ -108,7 +171,8 @@ def run_episode(job: EpisodeJob) -> dict:
         r = run_one(session, job.start, job.index)
     finally:
         session.close()
-    result = {"cell": job.cell, "index": job.index, **r.summary(), "wall_seconds": round(time.perf_counter() - t0, 2)}
+    result = {"cell": job.cell, "index": job.index, **r.summary(), "backend": acting.backend,
+              "wall_seconds": round(time.perf_counter() - t0, 2)}  # fmt: skip
     write_bytes_atomic(job.result_file, json.dumps(result).encode())
     return result
 
@@ -141,8 +205,10 @@ def plan(checkpoint: Path, task: str, seed: int, cells: list[str], episodes: int
 
 def evaluate_conditions(checkpoint: Path, task: str, cells: list[str], seed: int = 0, episodes: int = EPISODES,
                         out: Path | None = None, rgb_size: tuple[int, int] = (640, 480), backend: str = "auto",
-                        workers: int = 0, progress: bool = True) -> dict[str, list[dict]]:  # fmt: skip
-    """Per cell, the results of its ``episodes`` episodes (run now or read back from ``out``)."""
+                        workers: int = 0, progress: bool = True) -> CellResults:  # fmt: skip
+    """Per cell, the results of its ``episodes`` episodes (run now or read back from ``out``), with the record of
+    the policy that ran them."""
+    from robot_server.runner import policy_record
     from sim import conditions
 
     for c in cells:
@@ -150,8 +216,9 @@ def evaluate_conditions(checkpoint: Path, task: str, cells: list[str], seed: int
     checkpoint = Path(checkpoint).resolve()
     out = Path(out) if out is not None else default_out(checkpoint, task, seed)
     out.mkdir(parents=True, exist_ok=True)
-    _claim_run(out, checkpoint, task, seed, rgb_size)
-    jobs, results = plan(checkpoint, task, seed, cells, episodes, out, rgb_size, backend)
+    used = policy_record(_load_policy(str(checkpoint), backend))
+    records = _claim_run(out, checkpoint, task, seed, rgb_size, cells, used)
+    jobs, results = plan(checkpoint, task, seed, cells, episodes, out, rgb_size, used["backend"])
     if jobs:
         skipped = sum(map(len, results.values()))
         if skipped and progress:
@@ -165,7 +232,7 @@ def evaluate_conditions(checkpoint: Path, task: str, cells: list[str], seed: int
             bar.close()
     for rs in results.values():
         rs.sort(key=lambda r: r["index"])
-    return results
+    return CellResults(results, records)
 
 
 def _run(jobs: list[EpisodeJob], workers: int):
@@ -181,8 +248,11 @@ def _run(jobs: list[EpisodeJob], workers: int):
             yield future.result()
 
 
-def rates(results: dict[str, list[dict]]) -> dict[str, Rate]:
-    return {cell: Rate(sum(bool(r["success"]) for r in rs), len(rs)) for cell, rs in results.items()}
+def rates(results: dict[str, list[dict]]) -> dict[str, CellRate]:
+    """Per cell, its successes out of its episodes, with the policy record when ``results`` carries one."""
+    policy = getattr(results, "policy", {})
+    return {cell: CellRate(sum(bool(r["success"]) for r in rs), len(rs), policy.get(cell))
+            for cell, rs in results.items()}  # fmt: skip
 
 
 def describe(cell: str) -> str:
@@ -205,5 +275,9 @@ def rates_table(per_cell: dict[str, Rate], first: str = "condition") -> str:
 
 
 def summary(checkpoint: Path, task: str, seed: int, per_cell: dict[str, Rate], seconds: float) -> dict:
+    """The evaluation's JSON summary; ``policy``: the record every cell shares (each cell also carries its own)."""
+    cells = {cell: r.as_dict() for cell, r in per_cell.items()}
+    records = [c.get("policy") for c in cells.values()]
+    shared = records[0] if records and all(r == records[0] for r in records) else None
     return {"checkpoint": str(checkpoint), "task": task, "seed": seed, "wall_seconds": round(seconds, 1),
-            "conditions": {cell: r.as_dict() for cell, r in per_cell.items()}}  # fmt: skip
+            "policy": shared, "conditions": cells}  # fmt: skip

@@ -12,8 +12,9 @@ its report ``.int8.json``, sits beside the checkpoint; ``policy.load(backend="on
 ``bf16`` (the ``torch-bf16`` backend, ``runtime.Bf16Model``): the network traced in bfloat16; nothing is
 calibrated or stored but the report ``.bf16.json``, measured the same way against the float32 graph.
 
-``backend="auto"`` chooses a reduced precision only when its report says it is within ``PRECISION_BOUND`` and
-faster than fp32 ONNX. Timings are of the machine that ran ``policy-quantize``: run it on the robot's computer.
+``backend="auto"`` chooses a reduced precision only when its report says it is within ``PRECISION_BOUND``, its
+gripper commands agree with fp32's on at least ``GRIPPER_AGREEMENT_BOUND`` of the samples, and it is faster than
+fp32 ONNX. Timings are of the machine that ran ``policy-quantize``: run it on the robot's computer.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from stick_data.contract import ACTION_AXES, GRIPPER_INDEX
 from .data import DataConfig, load_splits
 from .preprocess import preprocess_depth, preprocess_rgb
 from .runtime import (
+    GRIPPER_AGREEMENT_BOUND,
     PRECISION_BOUND,
     OnnxModel,
     Policy,
@@ -117,8 +119,9 @@ def _latency(fp32: OnnxModel, reduced, tag: str, feed: dict[str, np.ndarray], ca
     return {name: float(np.median(v)) for name, v in times.items()}
 
 
-def error_report(fp32: np.ndarray, reduced: np.ndarray, std: np.ndarray) -> dict:
-    """Per-axis max/mean |reduced - fp32| of normalized (B, 7) outputs, in std units and de-normalized units."""
+def error_report(fp32: np.ndarray, reduced: np.ndarray, std: np.ndarray, gripper_agreement: float) -> dict:
+    """Per-axis max/mean |reduced - fp32| of normalized (B, 7) outputs, in std units and de-normalized units,
+    beside the share of samples whose binarized gripper command agrees; and whether that meets the bounds."""
     diff = np.abs(reduced - fp32)
     raw = diff * std
     report = {
@@ -127,10 +130,19 @@ def error_report(fp32: np.ndarray, reduced: np.ndarray, std: np.ndarray) -> dict
         "mean_normalized": dict(zip(ACTION_AXES, diff.mean(0).tolist(), strict=True)),
         "max_raw": dict(zip(ACTION_AXES, raw.max(0).tolist(), strict=True)),
         "mean_raw": dict(zip(ACTION_AXES, raw.mean(0).tolist(), strict=True)),
+        "gripper_command_agreement": float(gripper_agreement),
         "bound": PRECISION_BOUND,
+        "gripper_agreement_bound": GRIPPER_AGREEMENT_BOUND,
     }
     report["within_bound"] = within_bound(report)
     return report
+
+
+def gripper_agreement(p: Policy, fp32: np.ndarray, reduced: np.ndarray) -> float:
+    """The share of samples whose gripper command (closed below the checkpoint's threshold) is the same in both."""
+    closed_fp32 = p.stats.denormalize(fp32)[:, GRIPPER_INDEX] < p.gripper_threshold
+    closed_reduced = p.stats.denormalize(reduced)[:, GRIPPER_INDEX] < p.gripper_threshold
+    return float(np.mean(closed_fp32 == closed_reduced))
 
 
 def _int8(p: Policy, checkpoint: Path, train, calibration_frames: int) -> tuple[OnnxModel, dict]:
@@ -170,10 +182,7 @@ def quantize_checkpoint(checkpoint: str | os.PathLike, root: str | None = None,
         out_fp32.append(p.model(*tensors).numpy())
         out_reduced.append(reduced(*tensors).numpy())
     fp32, q = np.concatenate(out_fp32), np.concatenate(out_reduced)
-    report = error_report(fp32, q, p.stats.std)
-    closed_fp32 = p.stats.denormalize(fp32)[:, GRIPPER_INDEX] < p.gripper_threshold
-    closed_reduced = p.stats.denormalize(q)[:, GRIPPER_INDEX] < p.gripper_threshold
-    report["gripper_command_agreement"] = float(np.mean(closed_fp32 == closed_reduced))
+    report = error_report(fp32, q, p.stats.std, gripper_agreement(p, fp32, q))
     report.update(_latency(p.model, reduced, precision, feed), precision=precision, checkpoint=str(checkpoint),
                   **notes)  # fmt: skip
     write_bytes_atomic(report_path(checkpoint, precision), (json.dumps(report, indent=1) + "\n").encode())
@@ -199,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(f"{a} max {report['max_normalized'][a]:.3f} mean {report['mean_normalized'][a]:.3f}"
                       for a in ACTION_AXES))  # fmt: skip
     print(f"gripper command agreement {report['gripper_command_agreement']:.1%}; within the auto bound "
-          f"{PRECISION_BOUND}: {report['within_bound']}; batch 1: {tag} {report[f'{tag}_ms']:.1f} ms, fp32 "
+          f"{PRECISION_BOUND} and gripper agreement >= {GRIPPER_AGREEMENT_BOUND:.0%}: {report['within_bound']}; batch 1: {tag} {report[f'{tag}_ms']:.1f} ms, fp32 "
           f"{report['fp32_ms']:.1f} ms")  # fmt: skip
     return 0
 

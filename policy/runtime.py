@@ -33,6 +33,7 @@ BACKENDS = ("torch", "onnx", "onnx-int8", "torch-bf16", "auto")  # auto: the fas
 # The reduced-precision backends, each with the tag of the error report ``policy-quantize --precision TAG``
 # writes beside the checkpoint: ``auto`` considers one only once that report exists.
 REDUCED_PRECISION = {"onnx-int8": "int8", "torch-bf16": "bf16"}
+PRECISION = {"torch": "fp32", "onnx": "fp32", **REDUCED_PRECISION}  # the arithmetic each concrete backend runs
 ONNX_THREADS = 2  # the robot's CPU budget (intra-op threads)
 ONNX_OPSET = 17
 # |onnx - torch| <= ONNX_TOLERANCE * (1 + |action|) per normalized action value, i.e. about 1e-4 of the
@@ -43,6 +44,11 @@ ONNX_TOLERANCE = 1e-4
 # standard deviations: a fifth of a std at worst, a fiftieth on average, well inside the spread of the
 # training actions themselves.
 PRECISION_BOUND = {"max_normalized": 0.2, "mean_normalized": 0.02}
+# ... and only when its binarized gripper command (open / closed at the checkpoint's threshold) agrees with fp32's
+# on at least this share of the validation samples: a flipped grasp decision is a different action however small
+# the number behind it, so at most 1 sample in 100 may differ (trained checkpoints measured 99.8-100 %,
+# docs/benchmarks.md).
+GRIPPER_AGREEMENT_BOUND = 0.99
 
 
 def build_model(method: str | dict, model_cfg: dict) -> torch.nn.Module:
@@ -64,6 +70,8 @@ class Policy:
     config: dict
     device: torch.device
     backend: str = "torch"  # "onnx": ``model`` is an ``OnnxModel``
+    checkpoint_sha256: str | None = None  # of the checkpoint file the weights came from
+    precision_report: dict | None = None  # ``policy-quantize``'s measurement of this backend, when it has one
 
     @property
     def method(self) -> str:
@@ -87,6 +95,12 @@ class Policy:
     def gripper_closed(self, action: np.ndarray) -> bool:
         """The binarized gripper command (open vs. close hard), at the per-task threshold."""
         return bool(action[6] < self.gripper_threshold)
+
+    def provenance(self) -> dict:
+        """What computes the actions: the backend, its arithmetic, its measured error against fp32 (None for
+        fp32 itself, or a reduced precision never measured) and the checkpoint's SHA-256."""
+        return {"backend": self.backend, "precision": PRECISION[self.backend],
+                "precision_report": self.precision_report, "checkpoint_sha256": self.checkpoint_sha256}  # fmt: skip
 
 
 class OnnxModel:
@@ -149,18 +163,25 @@ def export_onnx(model: torch.nn.Module, image_size: int, use_depth: bool, out: s
     return out
 
 
-def onnx_cache_path(checkpoint_path: str | os.PathLike) -> Path:
-    """``<checkpoint>.<first 16 hex of its SHA-256>.onnx`` beside it: a changed checkpoint gets a new export."""
-    path = Path(checkpoint_path)
+def checkpoint_sha256(checkpoint_path: str | os.PathLike) -> str:
+    """The SHA-256 of the checkpoint file, in hex."""
     digest = hashlib.sha256()
-    with open(path, "rb") as f:
+    with open(checkpoint_path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
-    return path.with_name(f"{path.name}.{digest.hexdigest()[:16]}.onnx")
+    return digest.hexdigest()
 
 
-def _onnx_model(path: Path, model: torch.nn.Module, pre: PreprocessConfig) -> OnnxModel:
-    target = onnx_cache_path(path)
+def onnx_cache_path(checkpoint_path: str | os.PathLike, sha256: str | None = None) -> Path:
+    """``<checkpoint>.<first 16 hex of its SHA-256>.onnx`` beside it: a changed checkpoint gets a new export.
+    ``sha256``: the file's digest when the caller has it already."""
+    path = Path(checkpoint_path)
+    sha256 = sha256 or checkpoint_sha256(path)
+    return path.with_name(f"{path.name}.{sha256[:16]}.onnx")
+
+
+def _onnx_model(path: Path, model: torch.nn.Module, pre: PreprocessConfig, sha256: str) -> OnnxModel:
+    target = onnx_cache_path(path, sha256)
     if not target.is_file():
         try:
             export_onnx(model, pre.image_size, pre.use_depth, target)
@@ -177,23 +198,23 @@ def _report_of(stem: Path, tag: str) -> Path:
     return stem.with_name(f"{stem.name}.{tag}.json")
 
 
-def report_path(checkpoint_path: str | os.PathLike, tag: str) -> Path:
+def report_path(checkpoint_path: str | os.PathLike, tag: str, sha256: str | None = None) -> Path:
     """``<checkpoint>.<hash>.<tag>.json``: the error report ``policy-quantize --precision TAG`` writes."""
-    return _report_of(onnx_cache_path(checkpoint_path).with_suffix(""), tag)
+    return _report_of(onnx_cache_path(checkpoint_path, sha256).with_suffix(""), tag)
 
 
-def int8_paths(checkpoint_path: str | os.PathLike) -> tuple[Path, Path]:
+def int8_paths(checkpoint_path: str | os.PathLike, sha256: str | None = None) -> tuple[Path, Path]:
     """(``<checkpoint>.<hash>.int8.onnx``, its error report ``.int8.json``), as ``policy-quantize`` writes them."""
-    report = report_path(checkpoint_path, "int8")
+    report = report_path(checkpoint_path, "int8", sha256)
     return report.with_suffix(".onnx"), report
 
 
-def precision_reports(checkpoint_path: str | os.PathLike) -> dict[str, dict]:
+def precision_reports(checkpoint_path: str | os.PathLike, sha256: str | None = None) -> dict[str, dict]:
     """The measured errors of this checkpoint content, by reduced-precision tag, for those ``policy-quantize``
     measured (``int8``: only while its graph exists too); the checkpoint is hashed once for all of them."""
     import json
 
-    stem = onnx_cache_path(checkpoint_path).with_suffix("")
+    stem = onnx_cache_path(checkpoint_path, sha256).with_suffix("")
     reports = {}
     for tag in REDUCED_PRECISION.values():
         report = _report_of(stem, tag)
@@ -223,13 +244,13 @@ def _usable_here(backend: str) -> bool:
     return bf16_supported() if backend == "torch-bf16" else _onnx_installed()
 
 
-def _fastest_backend(path: str | os.PathLike, exportable: bool, cpu: bool) -> str:
+def _fastest_backend(path: str | os.PathLike, exportable: bool, cpu: bool, sha256: str) -> str:
     """Of the reduced-precision backends whose report (``policy-quantize``) measured them within ``PRECISION_BOUND``
-    and faster than fp32 ONNX, the fastest (ResNet34 RGB-D 224 on AMX cores: bf16 about 2x, bench/bench_infer.py);
-    else fp32 ONNX (about 2x eager torch); else torch."""
+    and ``GRIPPER_AGREEMENT_BOUND`` and faster than fp32 ONNX, the fastest (ResNet34 RGB-D 224 on AMX cores: bf16
+    about 2x, bench/bench_infer.py); else fp32 ONNX (about 2x eager torch); else torch."""
     if not (exportable and cpu):
         return "torch"
-    timed, reports = [], precision_reports(path)
+    timed, reports = [], precision_reports(path, sha256)
     for backend, tag in REDUCED_PRECISION.items():
         report = reports.get(tag)
         if report is None or not within_bound(report) or not _usable_here(backend):
@@ -243,11 +264,13 @@ def _fastest_backend(path: str | os.PathLike, exportable: bool, cpu: bool) -> st
 
 
 def within_bound(report: dict | None) -> bool:
-    """Whether a ``policy-quantize`` report meets ``PRECISION_BOUND`` (checked now, whatever bound it was written with)."""
+    """Whether a ``policy-quantize`` report meets ``PRECISION_BOUND`` and ``GRIPPER_AGREEMENT_BOUND`` (checked now,
+    whatever bound it was written with; a report without a gripper agreement does not)."""
     if report is None:
         return False
     return (max(report["max_normalized"].values()) <= PRECISION_BOUND["max_normalized"]
-            and max(report["mean_normalized"].values()) <= PRECISION_BOUND["mean_normalized"])  # fmt: skip
+            and max(report["mean_normalized"].values()) <= PRECISION_BOUND["mean_normalized"]
+            and report.get("gripper_command_agreement", 0.0) >= GRIPPER_AGREEMENT_BOUND)  # fmt: skip
 
 
 def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: str = "torch") -> Policy:
@@ -256,22 +279,24 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: s
     ``backend="onnx"`` runs the kind's exported graph with ONNX Runtime on the CPU, ``"onnx-int8"`` its int8
     graph from ``policy-quantize``, ``"torch-bf16"`` the graph in bfloat16 (``Bf16Model``); ``backend="auto"``
     picks the fastest of those that applies (an exported graph, the CPU; a reduced precision only when
-    ``policy-quantize`` measured its error within ``PRECISION_BOUND`` and it faster than fp32 ONNX)."""
+    ``policy-quantize`` measured its error within ``PRECISION_BOUND``, its gripper commands within
+    ``GRIPPER_AGREEMENT_BOUND`` and it faster than fp32 ONNX). ``Policy.provenance()`` says which it took."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+    sha256 = checkpoint_sha256(path)
     payload = checkpoint.read(path, map_location=device)
     kind = kind_of(payload)
     model = kind.restore(payload["config"]["model"], payload, str(path)).to(device).eval()
     exported = kind.export_module(model)
     if backend == "auto":
-        backend = _fastest_backend(path, exported is not None, torch.device(device).type == "cpu")
+        backend = _fastest_backend(path, exported is not None, torch.device(device).type == "cpu", sha256)
     pre = PreprocessConfig.from_dict(payload["preprocess"])
     if backend != "torch" and exported is None:
         raise ValueError(f"{path}: the {backend} backend needs an exported graph; policy kind {kind.name!r} has none")
     if backend == "onnx":
-        model, device = _onnx_model(Path(path), exported, pre), "cpu"
+        model, device = _onnx_model(Path(path), exported, pre, sha256), "cpu"
     elif backend == "onnx-int8":
-        graph, report = int8_paths(path)
+        graph, report = int8_paths(path, sha256)
         if not (graph.is_file() and report.is_file()):
             raise ValueError(f"{path}: no int8 graph for this checkpoint: run `policy-quantize {path}` first")
         model, device = OnnxModel(graph), "cpu"
@@ -287,4 +312,12 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: s
         config=payload["config"],
         device=torch.device(device),
         backend=backend,
+        checkpoint_sha256=sha256,
+        precision_report=_measured(path, backend, sha256),
     )
+
+
+def _measured(path: str | os.PathLike, backend: str, sha256: str) -> dict | None:
+    """``policy-quantize``'s report of a reduced-precision backend; None for fp32 or when never measured."""
+    tag = REDUCED_PRECISION.get(backend)
+    return None if tag is None else precision_reports(path, sha256).get(tag)

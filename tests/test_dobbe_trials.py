@@ -3,6 +3,7 @@ results on disk, the same results whether run in one process or several, and a s
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import pytest
@@ -61,4 +62,42 @@ def test_the_cli_prints_a_table_and_one_json_line_with_wilson_intervals(ckpt, tm
         lo, hi = cell["wilson95"]
         assert 0 <= lo <= cell["success_rate"] <= hi <= 1
     assert any(line.startswith("| start_noise@0.5 | 2 |") for line in lines)
+    used = {"backend": "onnx", "precision": "fp32", "precision_report": None,
+            "checkpoint_sha256": hashlib.sha256(ckpt.read_bytes()).hexdigest()}  # fmt: skip
+    assert summary["policy"] == used and all(c["policy"] == used for c in summary["conditions"].values())
+    assert json.loads((out / "run.json").read_text())["cells"] == {"nominal": used, "start_noise@0.5": used}
+    assert {json.loads(f.read_text())["backend"] for f in out.glob("*/episode_*.json")} == {"onnx"}
     assert dobbe(["eval", str(ckpt), "--conditions", "sunshine", "--out", str(out)]) == 2
+
+
+def test_a_resumed_cell_is_never_run_on_another_backend(ckpt, tmp_path, capsys):
+    out = tmp_path / "eval"
+    run = dict(episodes=0, out=out, rgb_size=SIZE, workers=1, progress=False)
+    evaluate_conditions(ckpt, "drawer_open", ["nominal"], backend="torch", **run)  # claims the cell for torch
+    recorded = json.loads((out / "run.json").read_text())["cells"]["nominal"]
+    assert (recorded["backend"], recorded["precision"]) == ("torch", "fp32")
+    with pytest.raises(ValueError, match=r"cell 'nominal' was run with backend torch \(fp32\); this evaluation "
+                                         r"would run onnx \(fp32\): resume it with --backend torch"):  # fmt: skip
+        evaluate_conditions(ckpt, "drawer_open", ["nominal"], backend="auto", **run)
+    results = evaluate_conditions(
+        ckpt, "drawer_open", ["nominal", "mount"], backend="onnx", **{**run, "out": out / "b"}
+    )
+    assert results.policy["mount"]["backend"] == "onnx"  # another cell, another folder: its own backend
+    assert rates(results)["mount"].as_dict()["policy"]["backend"] == "onnx"
+
+
+def test_an_episode_on_disk_from_another_backend_is_refused_even_without_its_record(ckpt, tmp_path, capsys):
+    out = tmp_path / "eval"
+    (out / "mount").mkdir(parents=True)
+    old = {"cell": "mount", "index": 0, "start": 0, "success": False, "steps": 3, "end_reason": "max_steps"}
+    (out / "mount" / "episode_000.json").write_text(json.dumps({**old, "backend": "onnx-int8"}))
+    with pytest.raises(ValueError, match=r"episode_000.json: cell 'mount' has an episode run with backend onnx-int8; "
+                                         r"this evaluation would run torch"):  # fmt: skip
+        evaluate_conditions(ckpt, "drawer_open", ["mount"], episodes=1, out=out, rgb_size=SIZE, backend="torch",
+                            workers=1, progress=False)  # fmt: skip
+    assert not (out / "run.json").exists()  # refused before anything was recorded
+    (out / "mount" / "episode_000.json").write_text(json.dumps(old))  # from before backends were recorded
+    results = evaluate_conditions(ckpt, "drawer_open", ["mount"], episodes=1, out=out, rgb_size=SIZE, backend="torch",
+                                  workers=1, progress=False)  # fmt: skip
+    assert results["mount"] == [old] and results.policy["mount"]["backend"] == "torch"
+    assert "counted as torch (fp32)" in capsys.readouterr().err

@@ -15,7 +15,7 @@ import policy
 from policy import checkpoint
 from policy.data import ActionStats
 from policy.preprocess import PreprocessConfig
-from policy.runtime import ONNX_TOLERANCE, build_model, onnx_cache_path
+from policy.runtime import GRIPPER_AGREEMENT_BOUND, ONNX_TOLERANCE, build_model, onnx_cache_path
 
 pytest.importorskip("onnx")
 pytest.importorskip("onnxruntime")
@@ -117,7 +117,7 @@ def test_auto_takes_the_fastest_reduced_precision_within_bound(tmp_path, monkeyp
     policy.load(path, backend="onnx")
     monkeypatch.setattr(runtime, "bf16_supported", lambda: True)
     close = {a: 0.01 for a in ("x", "y", "z", "rx", "ry", "rz", "gripper")}
-    report = {"max_normalized": close, "mean_normalized": close, "fp32_ms": 10.0}
+    report = {"max_normalized": close, "mean_normalized": close, "gripper_command_agreement": 1.0, "fp32_ms": 10.0}
 
     def write(tag: str, **over) -> None:
         runtime.report_path(path, tag).write_text(json.dumps({**report, **over}))
@@ -134,3 +134,80 @@ def test_auto_takes_the_fastest_reduced_precision_within_bound(tmp_path, monkeyp
     write("bf16", bf16_ms=6.0)
     monkeypatch.setattr(runtime, "bf16_supported", lambda: False)  # no native bf16 kernels on this CPU
     assert policy.load(path, backend="auto").backend == "onnx"
+
+
+def fabricate_bf16_report(path: Path, monkeypatch, **over) -> dict:
+    """A ``policy-quantize --precision bf16`` report of ``path`` as if measured (close, faster, agreeing; a field
+    given as None is left out), on a CPU taken to have native bf16."""
+    import json
+
+    from policy import runtime
+
+    monkeypatch.setattr(runtime, "bf16_supported", lambda: True)
+    close = {a: 0.01 for a in ("x", "y", "z", "rx", "ry", "rz", "gripper")}
+    report = {"max_normalized": close, "mean_normalized": close, "gripper_command_agreement": 1.0, "fp32_ms": 10.0,
+              "bf16_ms": 6.0, "samples": 400, "precision": "bf16", **over}  # fmt: skip
+    report = {key: value for key, value in report.items() if value is not None}
+    runtime.report_path(path, "bf16").write_text(json.dumps(report))
+    return report
+
+
+def test_auto_refuses_a_precision_whose_gripper_commands_disagree_too_often(tmp_path, monkeypatch):
+    path = make_checkpoint(tmp_path / "best.pt")
+    assert GRIPPER_AGREEMENT_BOUND == 0.99  # at most 1 validation sample in 100 may flip open / closed
+    fabricate_bf16_report(path, monkeypatch, gripper_command_agreement=0.99)
+    assert policy.load(path, backend="auto").backend == "torch-bf16"  # at the bound: taken
+    fabricate_bf16_report(path, monkeypatch, gripper_command_agreement=0.985)  # 6 of 400 flipped
+    assert policy.load(path, backend="auto").backend == "onnx"
+    fabricate_bf16_report(path, monkeypatch, gripper_command_agreement=0.5)  # actions close, grasps not
+    assert policy.load(path, backend="auto").backend == "onnx"
+    fabricate_bf16_report(path, monkeypatch, gripper_command_agreement=None)  # never measured: not taken either
+    assert policy.load(path, backend="auto").backend == "onnx"
+
+
+def test_the_error_report_holds_the_gripper_agreement_against_its_bound():
+    from policy.quantize import error_report
+
+    rng = np.random.default_rng(0)
+    fp32 = rng.normal(size=(200, 7))
+    reduced = fp32 + 0.001
+    assert error_report(fp32, reduced, STATS.std, 1.0)["within_bound"]
+    low = error_report(fp32, reduced, STATS.std, 0.98)
+    assert not low["within_bound"] and low["gripper_command_agreement"] == 0.98
+    assert low["gripper_agreement_bound"] == GRIPPER_AGREEMENT_BOUND and max(low["max_normalized"].values()) < 0.01
+
+
+def test_a_loaded_policy_says_which_backend_precision_and_checkpoint_compute_its_actions(tmp_path, monkeypatch):
+    import hashlib
+
+    path = make_checkpoint(tmp_path / "best.pt")
+    sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
+    assert policy.load(path, backend="auto").provenance() == {
+        "backend": "onnx", "precision": "fp32", "precision_report": None, "checkpoint_sha256": sha256}  # fmt: skip
+    report = fabricate_bf16_report(path, monkeypatch)
+    bf16 = policy.load(path, backend="auto").provenance()
+    assert (bf16["backend"], bf16["precision"], bf16["checkpoint_sha256"]) == ("torch-bf16", "bf16", sha256)
+    assert bf16["precision_report"] == report
+    assert policy.load(path).provenance()["precision"] == "fp32"
+
+
+def test_robot_server_run_writes_the_backend_it_used_into_run_json(tmp_path, monkeypatch):
+    """One short episode on the simulated Stretch with ``auto`` taking a (fabricated) measured bf16."""
+    import hashlib
+    import io
+    import json
+
+    from robot_server.runner import run
+
+    path = make_checkpoint(tmp_path / "best.pt")
+    report = fabricate_bf16_report(path, monkeypatch)
+    log_dir = tmp_path / "log"
+    cfg = {"policy": str(path), "robot": "sim", "task": "drawer_open", "episodes": 1, "rgb_size": [160, 120],
+           "safety": {"max_steps": 2}, "log_dir": str(log_dir), "policy_backend": "auto"}  # fmt: skip
+    summary = run(cfg, stdin=io.StringIO(), stdout=io.StringIO())
+    written = json.loads((log_dir / "run.json").read_text())
+    assert written["task"] == "drawer_open" and written["robot"] == "sim" and written["checkpoint"] == str(path)
+    assert written["policy"] == {"backend": "torch-bf16", "precision": "bf16", "precision_report": report,
+                                 "checkpoint_sha256": hashlib.sha256(path.read_bytes()).hexdigest()}  # fmt: skip
+    assert summary["policy"] == written["policy"] and summary["episodes"] == 1 and summary["steps"][0] <= 2
+    assert json.loads((log_dir / "summary.json").read_text())["policy"]["backend"] == "torch-bf16"
