@@ -10,7 +10,7 @@ Everything is in millimetres in ``link_wrist_roll``, where the mount's design li
 - ``clearance``: the signed gap between a printed part and a link (negative: the link's surface is that deep
   inside the part).
 - ``camera_view``: a ray-cast image from the phone's camera (67 degree HFOV, 4:3, the upright landscape frame N),
-  labelled by what each ray hits first; ``fingertips_in_image``: where the fingertips project and how large.
+  labelled by what each ray hits first; ``fingertips``: where the fingertips project and how large.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ IMAGE_ASPECT = 4 / 3
 
 @dataclass(frozen=True)
 class RobotModel:
-    """One Stretch model's end of arm: which package URDF, which link the robot clamp grips, and the finger angle
-    (rad, both ``FINGER_JOINTS``) with the gripper open and closed."""
+    """One Stretch model's end of arm (its URDF is ``hardware.stretch.urdf.urdf_path``): which link the robot clamp
+    grips, and the finger angle (rad, both ``FINGER_JOINTS``) with the gripper open and closed."""
 
     clamped_link: str
     openings: dict[str, float] = field(default_factory=dict)
