@@ -72,8 +72,9 @@ def _check(code: int, what: str) -> None:
 
 
 def simulator_fingerprint(task: str) -> str:
-    """Hash of what a simulated demo of ``task`` depends on: MuJoCo's version and the sim and hardware
-    sources, leaving out the modules of the other task families (editing one task re-records only it)."""
+    """Hash of what a simulated demo of ``task`` depends on: MuJoCo's version, the sim and hardware sources
+    (leaving out the modules of the other task families: editing one task re-records only it), and the pose
+    math and file writer the recordings go through (the frames Record3D writes)."""
     import inspect
 
     import mujoco
@@ -81,6 +82,8 @@ def simulator_fingerprint(task: str) -> str:
     import hardware
     import sim
     from sim import tasks
+    from stick_data import pose as stick_pose
+    from stick_data import r3d as stick_r3d
 
     own = Path(inspect.getsourcefile(type(tasks.make(task)))).resolve()
     shared = {"__init__.py", "base.py", own.name}  # of the task modules, the ones this task uses
@@ -91,6 +94,8 @@ def simulator_fingerprint(task: str) -> str:
             if f.parent.resolve() == own.parent and f.name not in shared:
                 continue
             h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    for module in (stick_pose, stick_r3d):
+        h.update(Path(module.__file__).read_bytes())
     return h.hexdigest()[:16]
 
 
