@@ -49,12 +49,19 @@ class Session:
                 close()
 
 
+REMOTE_KEYS = ("host", "port", "timeout_s", "connect_timeout_s")
+
+
 def build_policy(cfg: dict) -> ActingPolicy:
-    remote = cfg.get("remote") or {}
+    remote = dict(cfg.get("remote") or {})
+    unknown = sorted(set(remote) - set(REMOTE_KEYS))
+    if unknown:  # a misspelt key would silently give a default
+        raise ValueError(f"remote: unknown key(s) {unknown}; known: {list(REMOTE_KEYS)}")
     if remote.get("host"):
         from .remote import RemotePolicy
 
-        return RemotePolicy(remote["host"], int(remote.get("port", 5555)), timeout_s=float(remote.get("timeout_s", 1)))
+        return RemotePolicy(remote["host"], int(remote.get("port", 5555)), timeout_s=float(remote.get("timeout_s", 1)),
+                            connect_timeout_s=float(remote.get("connect_timeout_s", 5.0)))  # fmt: skip
     if not cfg.get("policy"):
         raise ValueError("policy=CKPT (a policy-train checkpoint) or remote.host=HOST is required")
     import torch

@@ -232,6 +232,13 @@ def test_a_misspelt_or_impossible_stretch_setting_is_refused_naming_it(section, 
         make_robot({"stretch": section})
 
 
+def test_a_misspelt_remote_key_is_refused():
+    from robot_server.runner import build_policy
+
+    with pytest.raises(ValueError, match=r"remote: unknown key\(s\) \['hots'\]"):
+        build_policy({"remote": {"hots": "gpu-box"}})
+
+
 def test_the_lift_and_arm_travel_are_hello_robots(tmp_path):
     import xml.etree.ElementTree as ET
 
