@@ -42,7 +42,7 @@ class RerunEpisode:
         stream = viewer_listening() if stream is None else stream
         self.path: Path | None = None
         if stream:
-            self.rec.connect_grpc(f"rerun+http://{VIEWER_HOST}:{VIEWER_PORT}/proxy")
+            self.rec.connect_grpc()  # the SDK's own default: this machine's viewer on VIEWER_PORT
         else:
             if folder is None:
                 raise ValueError("view=rerun with no viewer running saves .rrd files: it needs a log_dir")
