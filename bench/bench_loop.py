@@ -19,9 +19,10 @@ import sim  # noqa: F401  first: chooses MuJoCo's GL backend
 from policy.data import ActionStats
 from policy.preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
 from policy.runtime import OnnxModel, build_model, export_onnx
-from robot_server.backends.sim import SimCamera, SimRobot
+from robot_server.cameras.sim import SimCamera
 from robot_server.kinematics import StretchKinematics
 from robot_server.planner import MotionPlanner
+from robot_server.robots.sim import SimRobot
 from sim.robot_env import StretchEnv
 
 STEPS = 30

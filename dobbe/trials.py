@@ -180,7 +180,8 @@ def run_episode(job: EpisodeJob) -> dict:
 def sim_session(env, acting, kinematics, task: str):
     """The robot server's session (default safety, nothing recorded) around a prepared simulated Stretch,
     keeping the worker's policy and kinematics."""
-    from robot_server.backends.sim import SimCamera, SimRobot
+    from robot_server.cameras.sim import SimCamera
+    from robot_server.robots.sim import SimRobot
     from robot_server.runner import assemble_session
 
     robot = SimRobot(env)

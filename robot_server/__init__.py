@@ -2,8 +2,8 @@
 
 The robot it drives is described in ``hardware.stretch`` (joints, limits, the Stretch-with-iPhone URDF);
 ``kinematics`` is the camera FK/IK on that URDF; ``planner`` turns an action into joint targets through
-``safety``; ``loop`` is the synchronous observe -> act -> move loop over the ``interfaces`` (robots in
-``backends``, cameras in ``cameras``, chosen by type in ``registry``; only ``backends.sim`` imports the
-simulator); ``episode_log`` records every episode; ``remote`` serves the policy from another computer;
+``safety``; ``loop`` is the synchronous observe -> act -> move loop over the ``interfaces`` (a folder per
+robot in ``robots``, per camera in ``cameras``, chosen by type in ``registry``; only ``robots.sim`` and
+``cameras.sim`` import the simulator); ``episode_log`` records every episode; ``remote`` serves the policy from another computer;
 ``runner`` and ``cli`` are ``robot-server``.
 """

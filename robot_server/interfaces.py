@@ -2,9 +2,9 @@
 
 ``Robot``: the joint state, synchronous joint-target commands, hold, home. ``Camera``: the latest
 RGB-D frame with a timestamp on the ``time.monotonic()`` clock, so the loop can refuse stale frames.
-Implementations (chosen by type in ``registry``): ``backends.sim`` (the MuJoCo Stretch and its wrist
-camera), ``backends.stretch`` (``stretch_body``), ``cameras.record3d`` (the iPhone over USB),
-``cameras.replay`` (a recording).
+Implementations (chosen by type in ``registry``), a folder each: ``robots.sim`` (the MuJoCo Stretch),
+``robots.stretch`` (``stretch_body``), ``cameras.sim`` (the simulated wrist iPhone), ``cameras.record3d``
+(the iPhone over USB), ``cameras.replay`` (a recording).
 """
 
 from __future__ import annotations

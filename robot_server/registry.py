@@ -26,11 +26,11 @@ class RobotSetup:
 
 
 ROBOTS: dict[str, str] = {
-    "sim": "robot_server.backends.sim:make_robot",  # the MuJoCo Stretch of ``sim`` (imports the simulator)
-    "stretch": "robot_server.backends.stretch:make_robot",  # the real Stretch 2/3 through stretch_body
+    "sim": "robot_server.robots.sim:make_robot",  # the MuJoCo Stretch of ``sim`` (imports the simulator)
+    "stretch": "robot_server.robots.stretch:make_robot",  # the real Stretch 2/3 through stretch_body
 }
 CAMERAS: dict[str, str] = {
-    "sim": "robot_server.backends.sim:make_camera",  # the simulated wrist iPhone (robot=sim only)
+    "sim": "robot_server.cameras.sim:make_camera",  # the simulated wrist iPhone (robot=sim only)
     "record3d": "robot_server.cameras.record3d:make_camera",  # the iPhone over USB
     "replay": "robot_server.cameras.replay:make_camera",  # a recorded .r3d played back
 }

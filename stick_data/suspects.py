@@ -21,7 +21,7 @@ from . import pose
 from . import trajectory as layout
 from .inspection import trajectory_fps, valid_fraction
 from .progress import progress_bar
-from .video import iter_video
+from .video import VideoSettings, iter_video
 
 # Thresholds, with why they are where they are.
 MAX_SPEED_M_S = 1.5  # a hand moves the Stick well under 1 m/s; ARKit relocalising jumps decimetres in a frame
@@ -81,17 +81,22 @@ def _thumb(rgb: np.ndarray) -> np.ndarray:
 
 def _frozen_run(small: list[np.ndarray], xyz: np.ndarray, min_frames: int) -> tuple[int, int, float] | None:
     """The longest stretch of one unchanged picture lasting ``min_frames`` while the camera moved, if any.
-    Frames are compared with the stretch's first frame, so slow drift does not hide inside it."""
-    best, start = None, 0
+    Frames are compared with the stretch's first frame, so slow drift does not hide inside it; at a keyframe
+    (every ``VideoSettings.gop`` frames) the encoder re-renders a still picture a little differently, so
+    there the comparison moves on to the keyframe when it looks like the frame before it."""
+    best, start, ref = None, 0, 0
     for j in range(1, len(small) + 1):
-        if j < len(small) and np.abs(small[j] - small[start]).mean() < FROZEN_DIFF:
+        if j < len(small) and np.abs(small[j] - small[ref]).mean() < FROZEN_DIFF:
+            continue
+        if j < len(small) and j % VideoSettings.gop == 0 and np.abs(small[j] - small[j - 1]).mean() < FROZEN_DIFF:
+            ref = j
             continue
         last = j - 1
         if last - start >= min_frames:
             moved = float(np.linalg.norm(xyz[start + 1 : last + 1] - xyz[start], axis=1).max())
             if moved >= FROZEN_MOTION_M and (best is None or last - start > best[1] - best[0]):
                 best = (start, last, moved)
-        start = j
+        start = ref = j
     return best
 
 

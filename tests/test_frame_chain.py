@@ -117,21 +117,23 @@ def test_the_planner_turns_the_worked_labels_into_the_stated_joint_motions(stret
         assert plan.targets[joint] - home[joint] == pytest.approx(expected, abs=1e-3), joint
 
 
-def plan_cli(*args: str) -> dict:
-    out = subprocess.run([sys.executable, "-m", "robot_server.cli", "plan", *args], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def plan_cli(capsys, *args: str) -> dict:
+    """``robot-server plan ARGS`` through the CLI's own entry point; its last line, parsed."""
+    from robot_server.cli import main
+
+    assert main(["plan", *args]) == 0
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
-def test_plan_gives_the_same_motion_for_both_data_orientations_and_an_original_checkpoint(tmp_path):
+def test_plan_gives_the_same_motion_for_both_data_orientations_and_an_original_checkpoint(tmp_path, capsys):
     """A 3 cm move toward the tips on the Stretch 3 mount (30 degree dip): arm +26 mm, lift -15 mm, whatever app
     recorded the training data; an original Dobb-E checkpoint (portrait data) moves the same."""
     from tests.original_dobbe import write_policy_checkpoint
 
     write_policy_checkpoint(tmp_path / "original.pt", use_depth=True)
     action = ["--action", "0", "0.03", "0", "0", "0", "0", "1"]
-    runs = [plan_cli(*action, "--data-orientation", o) for o in ("landscape", "portrait")]
-    runs.append(plan_cli(*action, "--policy", str(tmp_path / "original.pt")))
+    runs = [plan_cli(capsys, *action, "--data-orientation", o) for o in ("landscape", "portrait")]
+    runs.append(plan_cli(capsys, *action, "--policy", str(tmp_path / "original.pt")))
     assert runs[2]["data_orientation"] == "portrait"
     for run in runs:
         assert run["reason"] == "ok" and run["delta"] == runs[0]["delta"]

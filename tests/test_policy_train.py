@@ -15,6 +15,7 @@ import torch
 
 import policy
 from policy import checkpoint, train
+from policy.bf16 import bf16_supported
 from sim.cli import RecordJob, record
 from stick_data.convert import ConvertOptions, convert_batch
 
@@ -89,6 +90,12 @@ def test_resume_continues_from_the_last_epoch(trained, dataset, tmp_path):
     assert checkpoint.read(tmp_path / "last.pt")["epoch"] == 8
 
 
+# Without AVX512-BF16 or AMX, oneDNN emulates bf16 and 3 epochs take ~4 minutes on 2 cores: there the test
+# runs with the slow ones (make test-slow), on CPUs with native bf16 in make test.
+_BF16_PACE = (lambda f: f) if bf16_supported() else pytest.mark.slow
+
+
+@_BF16_PACE
 def test_cpu_bf16_autocast_trains_too(dataset, tmp_path):
     summary = train.run(config(dataset, tmp_path, **{"train.epochs": 3, "train.cpu_bf16": True}))
     assert summary["best_val_loss"] < 0.8 * summary["predict_the_mean_val_loss"], summary

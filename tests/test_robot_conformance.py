@@ -20,9 +20,9 @@ import pytest
 from fakes import record3d as fake_record3d
 from fakes import stretch_body as fake_stretch_body
 
-from robot_server.backends.stretch import StretchBodyConfig, StretchBodyRobot
 from robot_server.cameras.record3d import Record3DCamera
 from robot_server.interfaces import RobotStopped
+from robot_server.robots.stretch import StretchBodyConfig, StretchBodyRobot
 
 ROOT = Path(__file__).resolve().parent.parent
 API_FILE = ROOT / "tests" / "fakes" / "hardware_api.json"

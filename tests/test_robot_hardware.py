@@ -20,13 +20,13 @@ from fakes import record3d as fake_record3d
 from fakes import stretch_body as fake_stretch_body
 
 from hardware.stretch import GRIPPER_CLOSED, GRIPPER_OPEN, StretchJointState
-from robot_server.backends.stretch import StretchBodyConfig, StretchBodyRobot
 from robot_server.cameras.record3d import Record3DCamera
 from robot_server.cameras.replay import ReplayCamera
 from robot_server.interfaces import CameraLost, RobotStopped
 from robot_server.kinematics import StretchKinematics
 from robot_server.loop import ControlLoop
 from robot_server.planner import MotionPlanner
+from robot_server.robots.stretch import StretchBodyConfig, StretchBodyRobot
 from robot_server.safety import SafetyConfig
 from stick_data import synthetic
 from stick_data.image import to_landscape_rgb
@@ -211,7 +211,7 @@ def test_unknown_commands_are_refused(stretch):
 
 @pytest.mark.parametrize("joint, value", [("wrist_pitch", 0.5), ("wrist_yaw", -1.0), ("wrist_roll", 2.0)])
 def test_a_home_outside_the_wrist_limits_is_refused_before_the_robot_moves(joint, value):
-    from robot_server.backends.stretch import make_robot
+    from robot_server.robots.stretch import make_robot
 
     with pytest.raises(ValueError, match=rf"stretch\.home\.{joint} = {value:g} rad is outside the wrist limits"):
         make_robot({"stretch": {"home": {"lift": 0.8, "arm": 0.05, joint: value}}})
@@ -226,7 +226,7 @@ def test_a_home_outside_the_wrist_limits_is_refused_before_the_robot_moves(joint
     ({"home": {"lift": 0.8}, "start_offsets": [[0.0, 0.0], [0.0, 0.4]]}, r"stretch.start_offsets\[1\] puts the lift at 1.2 m"),
 ])  # fmt: skip
 def test_a_misspelt_or_impossible_stretch_setting_is_refused_naming_it(section, message):
-    from robot_server.backends.stretch import make_robot
+    from robot_server.robots.stretch import make_robot
 
     with pytest.raises(ValueError, match=message):
         make_robot({"stretch": section})
@@ -561,7 +561,7 @@ def test_the_built_wheel_installs_and_runs_outside_the_source_tree(checkpoint, t
     modules = [
         "robot_server.runner",
         "robot_server.cli",
-        "robot_server.backends.stretch",
+        "robot_server.robots.stretch",
         "robot_server.cameras.record3d",
     ]
     loaded = subprocess.run([python, "-c", f"import sys; [__import__(m) for m in {modules!r}]; "
@@ -610,7 +610,7 @@ def test_a_stale_frame_in_the_console_is_reported_and_the_console_goes_on(checkp
 
     cfg = {"policy": str(checkpoint), "robot": "sim", "task": "drawer_open", "interactive": True,
            "rgb_size": [160, 120], "record": False, "log_dir": None}  # fmt: skip
-    from robot_server.backends import sim as sim_backend
+    from robot_server.cameras import sim as sim_backend
 
     real_read, calls = sim_backend.SimCamera.read, {"n": 0}
 

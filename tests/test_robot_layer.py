@@ -14,7 +14,12 @@ from hardware.stretch import COMMANDS, GRIPPER_RANGE, StretchJointState
 from robot_server import registry
 
 ROOT = Path(__file__).resolve().parent.parent
-SIM_BACKEND = "robot_server.backends.sim"
+SIM_MODULES = (
+    "robot_server.robots.sim",
+    "robot_server.robots.sim.robot",
+    "robot_server.cameras.sim",
+    "robot_server.cameras.sim.camera",
+)  # the robot and camera that bring the simulator
 
 
 def robot_server_modules() -> list[str]:
@@ -27,8 +32,8 @@ def robot_server_modules() -> list[str]:
 
 
 def test_importing_the_robot_layer_loads_no_simulator():
-    modules = [m for m in robot_server_modules() if m != SIM_BACKEND]
-    assert "robot_server.backends.stretch" in modules and "robot_server.cameras.record3d" in modules
+    modules = [m for m in robot_server_modules() if m not in SIM_MODULES]
+    assert "robot_server.robots.stretch" in modules and "robot_server.cameras.record3d" in modules
     code = (
         "import importlib, json, sys\n"
         f"for m in {modules!r}: importlib.import_module(m)\n"
@@ -42,7 +47,7 @@ def test_importing_the_robot_layer_loads_no_simulator():
 
 def test_the_sim_backend_is_what_brings_the_simulator():
     """The subprocess check above would pass vacuously if the sim backend no longer imported sim."""
-    code = f"import sys, {SIM_BACKEND}; print('mujoco' in sys.modules and 'sim' in sys.modules)"
+    code = f"import sys, {SIM_MODULES[0]}; print('mujoco' in sys.modules and 'sim' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.stdout.strip() == "True", out.stderr[-2000:]
 

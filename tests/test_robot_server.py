@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 
 from hardware.stretch import StretchJointState
-from robot_server.backends.sim import SimCamera, SimRobot
+from robot_server.cameras.sim import SimCamera
 from robot_server.episode_log import EpisodeRecorder
 from robot_server.interfaces import CameraFrame, CameraLost
 from robot_server.kinematics import StretchKinematics
 from robot_server.loop import ControlLoop, PolicyUnavailable
 from robot_server.planner import MotionPlanner
+from robot_server.robots.sim import SimRobot
 from robot_server.safety import SafetyConfig, UnsafeAction, validate_action
 from sim import tasks
 from sim.robot_env import StretchEnv

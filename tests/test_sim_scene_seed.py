@@ -10,7 +10,7 @@ from test_policy_runtime import make_checkpoint
 
 from policy import checkpoint
 from policy.provenance import of_dataset, recorded_scene, sim_scene
-from robot_server.backends.sim import make_robot, scene_seed
+from robot_server.robots.sim import make_robot, scene_seed
 from sim.cli import main as sim_stick
 from stick_data.cli import main as stick_data
 

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from robot_server.backends.sim import SimCamera
+from robot_server.cameras.sim import SimCamera
 from sim import tasks
 from sim.robot_env import PREFIX, StretchEnv
 from sim.stick import SIDES, StickSim

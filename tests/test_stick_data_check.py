@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -93,7 +94,7 @@ BAD = {"jump": (jump, ["pose jump of 0.30 m between frames 59 and 60"]),
        "holes": (holes, ["depth mostly invalid: 20% of the pixels"]),
        "frozen": (frozen, ["frozen video: frames 3"]),  # 37-39 hardly moved: the same picture as 40 already
        "elsewhere": (elsewhere, ["starts far from the others: its first frame differs"]),
-       "farther": (farther, ["starts far from the others: 1.19 m from the scene, the others 0.59 m"])}  # fmt: skip
+       "farther": (farther, ["starts far from the others: "])}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -123,6 +124,10 @@ def test_each_bad_demo_is_flagged_with_its_reason_and_only_it(flawed, capsys):
         assert len(found[name]) == len(reasons), (name, found[name])
         assert all(got.startswith(want) for got, want in zip(found[name], reasons, strict=True)), (name, found[name])
     assert "-79 (" in found["frozen"][0]  # the last frozen frame
+    # the distances depend on how the phone sees the scene; the farther demo must read well beyond the others
+    far, others = map(float, re.fullmatch(r"starts far from the others: ([\d.]+) m from the scene, the others "
+                                          r"([\d.]+) m", found["farther"][0]).groups())  # fmt: skip
+    assert far - others > 0.3, found["farther"]
     assert sorted(Path(f).name for f in result["good"]) == ["drawer_open_000", "drawer_open_001", "good_a", "good_b"]
     assert run("check", str(flawed), "--strict") == 1
     lines = capsys.readouterr().out.splitlines()

@@ -42,7 +42,7 @@ safety:                 # robot_server.safety.SafetyConfig
   max_blocked_in_a_row: 3   # commanded moves in a row that do not arrive: the episode ends as `blocked`
   move_timeout_s: 5.0
 
-stretch:                # robot=stretch only (robot_server.backends.stretch.StretchBodyConfig)
+stretch:                # robot=stretch only (robot_server.robots.stretch.StretchBodyConfig)
   home: {lift: 0.8, arm: 0.05, wrist_yaw: 0.0, wrist_pitch: 0.0, wrist_roll: 0.0, gripper: 0.3}
   start_offsets: [[0.0, 0.0]]  # episode starts: [lateral m (base), height m (lift)] from home, cycled
   gripper_closed_pct: -35.0    # stretch_gripper pct of "closed" (the original's tight squeeze); open = 0.3 rad

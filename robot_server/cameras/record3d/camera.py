@@ -32,7 +32,7 @@ import numpy as np
 
 from stick_data.image import to_landscape_intrinsics, to_landscape_plane, to_landscape_rgb
 
-from ..interfaces import CameraFrame, CameraLost, hardware_module
+from ...interfaces import CameraFrame, CameraLost, hardware_module
 
 DEVICE_TYPE_TRUEDEPTH, DEVICE_TYPE_LIDAR = 0, 1  # record3d's demo: DEVICE_TYPE__TRUEDEPTH / DEVICE_TYPE__LIDAR
 INSTALL = "the record3d package (pip install record3d) and the Record3D app streaming over USB"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from stick_data.r3d import R3DReader
 
-from ..interfaces import CameraFrame, CameraLost
+from ...interfaces import CameraFrame, CameraLost
 
 
 def make_camera(cfg: dict, setup: object) -> ReplayCamera:

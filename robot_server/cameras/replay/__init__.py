@@ -1,0 +1,5 @@
+"""A recorded ``.r3d`` played back (``camera=replay``)."""
+
+from .camera import ReplayCamera, make_camera
+
+__all__ = ["ReplayCamera", "make_camera"]
