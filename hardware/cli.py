@@ -10,6 +10,7 @@ hardware phones
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 
@@ -46,16 +47,22 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check(args: argparse.Namespace) -> int:
+def _phone_and_tool(command: str, phone_name: str, module: str, function: str):
+    """The phone and one function of a module needing the ``[hardware]`` extra, or None with the reason said."""
     try:
-        p = phone(args.phone)
-        from .mount_check import mount_report
+        return phone(phone_name), getattr(importlib.import_module(f"hardware.{module}"), function)
     except ValueError as e:
-        print(f"hardware check: {e}", file=sys.stderr)
-        return 2
+        print(f"hardware {command}: {e}", file=sys.stderr)
     except ImportError as e:
-        print(f"hardware check: {HARDWARE_EXTRA_HINT} ({e})", file=sys.stderr)
+        print(f"hardware {command}: {HARDWARE_EXTRA_HINT} ({e})", file=sys.stderr)
+    return None
+
+
+def _check(args: argparse.Namespace) -> int:
+    loaded = _phone_and_tool("check", args.phone, "mount_check", "mount_report")
+    if loaded is None:
         return 2
+    p, mount_report = loaded
     report = mount_report(args.robot, p)
     print(report.text())
     return 0 if report.passes() else 1
@@ -64,15 +71,10 @@ def _check(args: argparse.Namespace) -> int:
 def _search(args: argparse.Namespace) -> int:
     import numpy as np
 
-    try:
-        p = phone(args.phone)
-        from .pose_search import search
-    except ValueError as e:
-        print(f"hardware search: {e}", file=sys.stderr)
+    loaded = _phone_and_tool("search", args.phone, "pose_search", "search")
+    if loaded is None:
         return 2
-    except ImportError as e:
-        print(f"hardware search: {HARDWARE_EXTRA_HINT} ({e})", file=sys.stderr)
-        return 2
+    p, search = loaded
     grid = [np.arange(lo, hi + step / 2, step) for lo, hi, step in (args.y, args.z, args.tilt)]
     scores = search(args.robot, p, *grid, margin=args.margin)
     kept = sum(s.acceptable and s.clearance_mm >= args.margin for s in scores)
