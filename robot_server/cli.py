@@ -26,7 +26,12 @@ def run_loop(overrides: list[str]) -> int:
     def _app(cfg) -> None:
         try:
             run(OmegaConf.to_container(cfg, resolve=True))
-        except (RobotStopped, CameraLost, HardwareMissing) as e:  # the robot or the phone said no: one line
+        except (
+            RobotStopped,
+            CameraLost,
+            HardwareMissing,
+            ValueError,
+        ) as e:  # a no from the robot, the phone or the config: one line
             print(f"robot-server: {e}", file=sys.stderr)
             raise SystemExit(2) from None
 

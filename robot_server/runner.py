@@ -122,6 +122,12 @@ def assemble_session(cfg: dict, acting: ActingPolicy, robot: Robot, camera: Came
     view = cfg.get("view")
     if view not in VIEWS:
         raise ValueError(f"view must be one of {[v for v in VIEWS if v]} or null, got {view!r}")
+    if view == "rerun" and log_dir is None:
+        from .viewer import viewer_listening
+
+        if not viewer_listening():
+            raise ValueError("view=rerun: no Rerun viewer is running here and nothing is recorded (record=false or "
+                             "no log_dir), so there is nowhere to put the episodes: start `rerun` or set log_dir")  # fmt: skip
     return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")), view)
 
 

@@ -703,9 +703,20 @@ def test_view_rerun_saves_each_episode_as_an_rrd_that_rerun_verifies(checkpoint,
         assert entity in printed.stdout, entity
 
 
+def test_a_bad_setting_is_one_line_and_exit_code_2(checkpoint, tmp_path):
+    out = subprocess.run([sys.executable, "-m", "robot_server.cli", "run", f"policy={checkpoint}", "robot=sim",
+                          "robot_model=stretch2", f"log_dir={tmp_path}"], capture_output=True, text=True, cwd=ROOT,
+                         timeout=300)  # fmt: skip
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1] == ("robot-server: robot_model=stretch2: the simulated Stretch is a "
+                                                   "Stretch 3 (robot_model=stretch3)")  # fmt: skip
+
+
 def test_view_must_be_known(checkpoint, tmp_path):
     from robot_server.runner import run
 
     cfg = {"policy": str(checkpoint), "robot": "sim", "task": "drawer_open", "view": "rerunn", "log_dir": None}
     with pytest.raises(ValueError, match="view must be one of \\['rerun'\\] or null, got 'rerunn'"):
         run(cfg, stdout=io.StringIO())
+    with pytest.raises(ValueError, match="view=rerun: no Rerun viewer is running here and nothing is recorded"):
+        run({**cfg, "view": "rerun"}, stdout=io.StringIO())
