@@ -68,9 +68,9 @@ class IPhoneMount:
 # (0, -0.09, 0.047) m, rpy (pi, 15 deg, pi/2), which that code rounded to (3.14, 0.261799, 1.57).
 # `robot-server calibrate-mount` measures a real one.
 MOUNTS: dict[str, IPhoneMount] = {name: IPhoneMount.from_design(d) for name, d in MOUNT_VARIANTS.items()}
-DOBBE_MOUNT = IPhoneMount.from_design(DEFAULT_DESIGN)  # the simulated Stretch 3's
+DOBBE_MOUNT = MOUNTS[DEFAULT_DESIGN.robot]  # the simulated Stretch 3's
 
 
 def mount_for(robot: str) -> IPhoneMount:
     """The printed mount's camera joint on robot model ``robot`` (``stretch2`` | ``stretch3``)."""
-    return IPhoneMount.from_design(mount_design(robot))
+    return MOUNTS[mount_design(robot).robot]

@@ -29,7 +29,7 @@ import numpy as np
 
 from hardware import DOBBE_MOUNT, IPhoneMount, mount_for
 from hardware.calibration import DegenerateMotion, HandEyeResult, mean_pose, solve_hand_eye
-from hardware.design import DEFAULT_ROBOT
+from hardware.design import DEFAULT_ROBOT, MOUNT_VARIANTS
 from hardware.stretch import WRIST_COMMANDS, StretchJointState, WristLimits
 from stick_data import pose
 from stick_data.atomic import write_bytes_atomic
@@ -160,7 +160,8 @@ class Calibration:
 
 
 def calibrate(robot, poses, wrist_pose: Callable[[StretchJointState], np.ndarray], offsets=STATIONS, frames: int = 15,
-              settle_s: float = 0.0, timeout_s: float = 8.0, frame_timeout_s: float = 1.0) -> Calibration:  # fmt: skip
+              settle_s: float = 0.0, timeout_s: float = 8.0, frame_timeout_s: float = 1.0,
+              robot_model: str = DEFAULT_ROBOT) -> Calibration:  # fmt: skip
     """Visit the stations, record (wrist FK, mean ARKit pose) at each, return to the start and solve."""
     start = robot.joints()
     wrists, cameras, skipped = [], [], 0
@@ -180,7 +181,7 @@ def calibrate(robot, poses, wrist_pose: Callable[[StretchJointState], np.ndarray
         robot.command({name: getattr(start, name) for name in WRIST_COMMANDS}, timeout=timeout_s)
     result = solve_hand_eye(np.array(wrists).reshape(-1, 4, 4), np.array(cameras).reshape(-1, 4, 4))
     mount = IPhoneMount.from_transform(result.mount, DOBBE_MOUNT.parent_link)
-    return Calibration(result, mount, len(wrists), skipped)
+    return Calibration(result, mount, len(wrists), skipped, robot_model)
 
 
 def kinematic_wrist_pose(robot_model: str = DEFAULT_ROBOT) -> Callable[[StretchJointState], np.ndarray]:
@@ -233,10 +234,8 @@ def run(args) -> int:
         kind = _pose_source_kind(args, setup)
         camera = make_camera(cfg, setup)
         poses = POSE_SOURCES[kind](setup, camera, args)
-        cal = calibrate(
-            setup.robot, poses, kinematic_wrist_pose(args.robot_model), frames=args.frames, settle_s=args.settle
-        )
-        cal.robot_model = args.robot_model
+        cal = calibrate(setup.robot, poses, kinematic_wrist_pose(args.robot_model), frames=args.frames,
+                        settle_s=args.settle, robot_model=args.robot_model)  # fmt: skip
     except DegenerateMotion as e:
         print(f"calibrate-mount: cannot solve the mount: {e}", file=sys.stderr)
         return 1
@@ -265,7 +264,7 @@ def add_parser(sub) -> None:
     c.add_argument(
         "--robot-model",
         default=DEFAULT_ROBOT,
-        choices=("stretch3", "stretch2"),
+        choices=sorted(MOUNT_VARIANTS),
         help="stretch3 (SG3 + D405; the simulated Stretch) | stretch2 (Dex Wrist, standard gripper)",
     )
     c.add_argument("--camera", default="auto", help="auto | record3d | sim")

@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from hardware.design import MOUNT_VARIANTS
+
 
 def run_loop(overrides: list[str]) -> int:
     import hydra
@@ -96,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     u.add_argument(
         "--robot-model",
         default="stretch3",
-        choices=("stretch2", "stretch3"),
+        choices=sorted(MOUNT_VARIANTS),
         help="stretch3 (SE3, SG3 + D405) | stretch2 (RE2, Dex Wrist and standard gripper)",
     )
     u.set_defaults(handler=run_urdf)

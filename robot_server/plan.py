@@ -15,9 +15,8 @@ import sys
 import numpy as np
 
 from hardware.design import DEFAULT_ROBOT, MOUNT_VARIANTS
-from hardware.stretch import HOME, StretchJointState
+from hardware.stretch import HOME, PRISMATIC_COMMANDS, StretchJointState
 
-MOVING_JOINTS = ("base_x", "lift", "arm", "wrist_yaw", "wrist_pitch", "wrist_roll")
 ORIENTATIONS = ("landscape", "portrait")
 
 
@@ -50,14 +49,14 @@ def plan_action(action: list[float], joints: StretchJointState, robot_model: str
     """The planner's answer for ``action`` at ``joints``, as the JSON ``plan`` prints."""
     from hardware.stretch.urdf import build_urdf
 
-    from .kinematics import StretchKinematics
+    from .kinematics import VARIABLES, StretchKinematics
     from .planner import MotionPlanner
 
     planner = MotionPlanner(StretchKinematics(urdf=build_urdf(robot=robot_model)), gripper_threshold)
     step = planner.plan(np.asarray(action, dtype=np.float64), joints)
     before = joints.as_dict()
     targets = None if step.targets is None else {k: round(float(v), 6) for k, v in step.targets.items()}
-    delta = None if targets is None else {j: round(targets[j] - before[j], 6) for j in MOVING_JOINTS}
+    delta = None if targets is None else {j: round(targets[j] - before[j], 6) for j in VARIABLES}
     return {"reason": step.reason, "targets": targets, "delta": delta, "clipped": list(step.clipped),
             "gripper_closed": step.gripper_closed}  # fmt: skip
 
@@ -66,8 +65,7 @@ def describe(result: dict) -> list[str]:
     """Human lines for the operator: each joint that moves, with its direction."""
     if result["delta"] is None:
         return [f"refused: {result['reason']} (nothing would move)"]
-    lines = [f"{j:12s} {v * (1000 if j in ('base_x', 'lift', 'arm') else 1):+9.1f} "
-             f"{'mm' if j in ('base_x', 'lift', 'arm') else 'rad'}"
+    lines = [f"{j:12s} {v * 1000:+9.1f} mm" if j in PRISMATIC_COMMANDS else f"{j:12s} {v:+9.1f} rad"
              for j, v in result["delta"].items() if abs(v) > 1e-4]  # fmt: skip
     return lines or ["no joint moves"]
 

@@ -36,6 +36,14 @@ CAMERAS: dict[str, str] = {
 }
 
 
+def refuse_unknown_keys(section: dict, known, where: str) -> None:
+    """A config section's keys all known: a misspelt one would silently give a default, so it is refused,
+    named, with what is known."""
+    unknown = sorted(set(section) - set(known))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; known: {list(known)}")
+
+
 def register_robot(kind: str, factory: str) -> None:
     """Add a robot type: ``factory`` is ``"package.module:function"`` (imported when the type is used)."""
     ROBOTS[kind] = _checked(factory)

@@ -24,10 +24,10 @@ from stick_data.atomic import write_bytes_atomic
 
 from .episode_log import EpisodeRecorder
 from .interfaces import Camera, CameraLost, Robot, RobotStopped
-from .kinematics import StretchKinematics
+from .kinematics import VARIABLES, StretchKinematics
 from .loop import ActingPolicy, ControlLoop, EpisodeResult
 from .planner import MotionPlanner
-from .registry import make_camera, make_robot
+from .registry import make_camera, make_robot, refuse_unknown_keys
 from .safety import SafetyConfig
 
 
@@ -54,9 +54,7 @@ REMOTE_KEYS = ("host", "port", "timeout_s", "connect_timeout_s")
 
 def build_policy(cfg: dict) -> ActingPolicy:
     remote = dict(cfg.get("remote") or {})
-    unknown = sorted(set(remote) - set(REMOTE_KEYS))
-    if unknown:  # a misspelt key would silently give a default
-        raise ValueError(f"remote: unknown key(s) {unknown}; known: {list(REMOTE_KEYS)}")
+    refuse_unknown_keys(remote, REMOTE_KEYS, "remote")
     if remote.get("host"):
         from .remote import RemotePolicy
 
@@ -391,8 +389,8 @@ class Console:
         if not moved.reached:
             s.robot.hold()
         start = before.as_dict()
-        deltas = ", ".join(f"{name} {moved.joints.as_dict()[name] - start[name]:+.3f}"
-                           for name in ("base_x", "lift", "arm", "wrist_yaw", "wrist_pitch", "wrist_roll"))  # fmt: skip
+        after = moved.joints.as_dict()
+        deltas = ", ".join(f"{name} {after[name] - start[name]:+.3f}" for name in VARIABLES)
         self.say(f"move: {'reached' if moved.reached else 'NOT reached'}; {deltas}; clipped {list(plan.clipped)}")
 
     def _ask(self, question: str) -> str:

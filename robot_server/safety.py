@@ -17,6 +17,8 @@ import numpy as np
 from stick_data import pose
 from stick_data.contract import ACTION_DIM as ACTION_SIZE  # [dx, dy, dz, rx, ry, rz, gripper]
 
+from .registry import refuse_unknown_keys
+
 MAX_ABS_ACTION = 100.0  # anything larger is not a de-normalized policy output but garbage
 
 
@@ -57,9 +59,7 @@ class SafetyConfig:
     @classmethod
     def from_dict(cls, d: dict | None) -> SafetyConfig:
         d = dict(d or {})
-        unknown = set(d) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"unknown safety settings {sorted(unknown)}")
+        refuse_unknown_keys(d, [f.name for f in fields(cls)], "safety")
         for key in ("workspace_min", "workspace_max"):
             if key in d:
                 d[key] = tuple(float(x) for x in d[key])

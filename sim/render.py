@@ -11,10 +11,11 @@ import numpy as np
 
 from hardware import pinhole_intrinsics
 from stick_data import pose
+from stick_data.image import to_portrait_intrinsics, to_portrait_plane
 
 # A MuJoCo camera renders an upright image in its own frame (x right, y up, looking along -z): for the phone
 # in landscape that is the landscape-file frame N, which sits at S @ Rz(90) on the camera link S.
-RENDER_IN_CAMERA_LINK = pose.make_transform(pose.LANDSCAPE_FILE_IN_CAMERA_LINK, np.zeros(3))
+RENDER_IN_CAMERA_LINK = pose.file_frame_in_camera_link("landscape")
 
 
 class RenderingUnavailable(RuntimeError):
@@ -100,8 +101,4 @@ def portrait_stream_frame(rgb: np.ndarray, depth: np.ndarray, k: np.ndarray) -> 
     """An upright landscape render as Record3D's USB stream sends it: portrait (its frame is the camera link
     S: the image turned 90 degrees counter-clockwise), with K turned alike. The robot's camera code turns it
     back clockwise."""
-    h, w = rgb.shape[:2]
-    turned = tuple(np.ascontiguousarray(np.rot90(a, 1)) for a in (rgb, depth))
-    # counter-clockwise: pixel (u, v) -> (v, W - 1 - u)
-    k_portrait = np.array([[k[1, 1], 0.0, k[1, 2]], [0.0, k[0, 0], (w - 1) - k[0, 2]], [0.0, 0.0, 1.0]])
-    return (*turned, k_portrait)
+    return to_portrait_plane(rgb), to_portrait_plane(depth), to_portrait_intrinsics(k, rgb.shape[1])

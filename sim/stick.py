@@ -24,6 +24,7 @@ import numpy as np
 
 from hardware import DOBBE_MOUNT, IPHONE_SIZE, IPhoneMount, iphone_fovy, phone_body_pose
 from stick_data import pose
+from stick_data.image import to_portrait_intrinsics, to_portrait_plane
 from stick_data.r3d import R3DWriter
 
 from .render import RENDER_IN_CAMERA_LINK, RGBDCamera, camera_link_to_world, intrinsics
@@ -277,13 +278,12 @@ class StickSim:
         in N), <= 1.10 ``portrait`` (frames turned counter-clockwise, poses in S)."""
         if self.camera is None:
             raise ValueError("recording needs rendering (render=True)")
-        if orientation not in pose.FILE_FRAME_IN_CAMERA_LINK:
-            raise ValueError(f"orientation must be portrait or landscape, got {orientation!r}")
+        pose.file_frame_in_camera_link(orientation)  # refused before a file is opened
         w, h = self.rgb_size
         dw, dh = self.depth_size
         k = intrinsics(self.model, "iphone", w, h)
         if orientation == "portrait":
-            k = np.array([[k[1, 1], 0, k[1, 2]], [0, k[0, 0], (w - 1) - k[0, 2]], [0, 0, 1.0]])
+            k = to_portrait_intrinsics(k, w)
             w, h, dw, dh = h, w, dh, dw
         return R3DWriter(out, w, h, dw, dh, k, fps=FPS, jpeg_quality=jpeg_quality,
                          extra_metadata={"simulator": {"task": self.task.name, "seed": self.task.seed}})  # fmt: skip
@@ -296,5 +296,5 @@ class StickSim:
             conf = np.full(depth.shape, 2, np.uint8)
         c2w = pose.camera_link_to_file_pose(self.camera_pose(), orientation)
         if orientation == "portrait":
-            rgb, depth, conf = (np.ascontiguousarray(np.rot90(a, 1)) for a in (rgb, depth, conf))
+            rgb, depth, conf = (to_portrait_plane(a) for a in (rgb, depth, conf))
         writer.add_frame(rgb, depth, c2w, confidence=conf, timestamp=i / FPS, gripper=self.gripper_opening())

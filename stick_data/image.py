@@ -63,6 +63,19 @@ def to_landscape_plane(plane: np.ndarray, portrait: bool) -> np.ndarray:
     return np.ascontiguousarray(np.rot90(plane, -1)) if portrait else plane
 
 
+def to_portrait_plane(plane: np.ndarray) -> np.ndarray:
+    """A landscape image or plane as a portrait file or stream stores it: turned 90 degrees counter-clockwise
+    (the inverse of ``to_landscape_plane``)."""
+    return np.ascontiguousarray(np.rot90(plane, 1))
+
+
+def to_portrait_intrinsics(k: np.ndarray, width: int) -> np.ndarray:
+    """K after ``to_portrait_plane``: counter-clockwise maps pixel (u, v) to (v, W - 1 - u), W the landscape
+    frame's width (the inverse of ``to_landscape_intrinsics``)."""
+    k = np.asarray(k, dtype=np.float64)
+    return np.array([[k[1, 1], 0.0, k[1, 2]], [0.0, k[0, 0], (width - 1) - k[0, 2]], [0.0, 0.0, 1.0]])
+
+
 def to_landscape_intrinsics(k: np.ndarray, height: int, portrait: bool) -> np.ndarray:
     """K after the same turn: 90 degrees clockwise maps pixel (u, v) to (H - 1 - v, u), H the portrait
     frame's height."""

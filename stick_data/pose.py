@@ -191,19 +191,22 @@ def change_axes(t: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p4 @ np.asarray(t, dtype=np.float64) @ p4.T
 
 
-def file_pose_to_camera_link(camera_to_world: np.ndarray, orientation: str) -> np.ndarray:
-    """Poses as a Record3D file of ``orientation`` stores them -> the same camera's link frame S, (..., 4, 4)."""
+def file_frame_in_camera_link(orientation: str) -> np.ndarray:
+    """4x4 of the file frame of a Record3D file of ``orientation`` in the camera link S."""
     try:
-        in_link = FILE_FRAME_IN_CAMERA_LINK[orientation]
+        return make_transform(FILE_FRAME_IN_CAMERA_LINK[orientation], np.zeros(3))
     except KeyError:
         raise ValueError(f"orientation must be portrait or landscape, got {orientation!r}") from None
-    return np.asarray(camera_to_world, dtype=np.float64) @ make_transform(in_link.T, np.zeros(3))
+
+
+def file_pose_to_camera_link(camera_to_world: np.ndarray, orientation: str) -> np.ndarray:
+    """Poses as a Record3D file of ``orientation`` stores them -> the same camera's link frame S, (..., 4, 4)."""
+    return np.asarray(camera_to_world, dtype=np.float64) @ invert_transform(file_frame_in_camera_link(orientation))
 
 
 def camera_link_to_file_pose(camera_to_world: np.ndarray, orientation: str) -> np.ndarray:
     """The camera link's poses (S) -> the poses a Record3D file of ``orientation`` stores, (..., 4, 4)."""
-    in_link = FILE_FRAME_IN_CAMERA_LINK[orientation]
-    return np.asarray(camera_to_world, dtype=np.float64) @ make_transform(in_link, np.zeros(3))
+    return np.asarray(camera_to_world, dtype=np.float64) @ file_frame_in_camera_link(orientation)
 
 
 def relative_poses(camera_to_world: np.ndarray, orientation: str) -> np.ndarray:

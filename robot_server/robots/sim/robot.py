@@ -1,11 +1,7 @@
 """The simulated Stretch of ``sim`` as a ``Robot`` (``robot=sim``); its wrist iPhone is ``cameras.sim``.
 With that camera, the only robot_server code that imports the simulator, and only when the registry picks
-one of these types.
-
-Frames are rendered on request, so a sim frame is never stale; they leave the simulated phone as Record3D's
-USB stream sends them (portrait, ``sim.render.portrait_stream_frame``) and are turned by the record3d
-camera's own code (``cameras.record3d.stream_to_training``). Commands step the physics until the joints
-arrive (``StretchEnv.command``), which is the synchronous move the loop waits for.
+one of these types. Commands step the physics until the joints arrive (``StretchEnv.command``), which is the
+synchronous move the loop waits for.
 """
 
 from __future__ import annotations

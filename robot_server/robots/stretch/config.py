@@ -15,6 +15,8 @@ from hardware.stretch import (
     WristLimits,
 )
 
+from ...registry import refuse_unknown_keys
+
 # Per joint (m, rad): stretch_body's own SE3 ``distance_tol`` for the arm (0.008 m) and the wrist pitch
 # (0.1 rad); yaw and roll carry the phone on a P-only loop, so 0.03 rad rather than their 0.015.
 TOLERANCE = ArrivalTolerance(position_m=0.008, angle_rad=0.03, per_joint={"wrist_pitch": 0.1})
@@ -38,13 +40,6 @@ TOLERANCE_KEYS = ("position_m", "angle_rad", "per_joint")
 HOME_KEYS = ("lift", "arm", "wrist_yaw", "wrist_pitch", "wrist_roll", "gripper")
 
 
-def _refuse_unknown(given: dict, known: tuple[str, ...], where: str) -> None:
-    """A misspelt key would silently give a default: refuse it, naming it and what is known."""
-    unknown = sorted(set(given) - set(known))
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; known: {list(known)}")
-
-
 DEFAULT_CONFIG = StretchBodyConfig()
 
 
@@ -52,25 +47,24 @@ def config_from_section(section: dict | None) -> StretchBodyConfig:
     """The ``stretch:`` section of a ``robot-server run`` config, checked: unknown keys and poses outside
     the robot's travel are refused, naming the setting."""
     section = dict(section or {})
-    _refuse_unknown(section, SECTION_KEYS, "stretch")
-    _refuse_unknown(dict(section.get("home") or {}), HOME_KEYS, "stretch.home")
+    refuse_unknown_keys(section, SECTION_KEYS, "stretch")
+    refuse_unknown_keys(dict(section.get("home") or {}), HOME_KEYS, "stretch.home")
     home = StretchJointState(base_x=0.0, **dict(section.get("home") or {}))
     _check_wrist_within_limits(home, "stretch.home")
     offsets = tuple((float(a), float(b)) for a, b in section.get("start_offsets") or ((0.0, 0.0),))
     _check_starts_within_limits(home, offsets)
     tol = dict(section.get("tolerance") or {})
-    _refuse_unknown(tol, TOLERANCE_KEYS, "stretch.tolerance")
+    refuse_unknown_keys(tol, TOLERANCE_KEYS, "stretch.tolerance")
     unknown = set(tol.get("per_joint") or {}) - set(StretchJointState().as_dict())
     if unknown:
         raise ValueError(f"stretch.tolerance.per_joint: unknown joint(s) {sorted(unknown)}")
     tolerance = ArrivalTolerance(position_m=float(tol.get("position_m", TOLERANCE.position_m)),
                                  angle_rad=float(tol.get("angle_rad", TOLERANCE.angle_rad)),
                                  per_joint={**TOLERANCE.per_joint, **dict(tol.get("per_joint") or {})})  # fmt: skip
-    config = StretchBodyConfig(home=home, start_offsets=offsets, tolerance=tolerance,
-                               gripper_closed_pct=float(section.get("gripper_closed_pct", -35.0)),
-                               release_on_close=bool(section.get("release_on_close", False)),
-                               start_timeout_s=float(section.get("start_timeout_s", 20.0)))  # fmt: skip
-    return config
+    return StretchBodyConfig(home=home, start_offsets=offsets, tolerance=tolerance,
+                             gripper_closed_pct=float(section.get("gripper_closed_pct", -35.0)),
+                             release_on_close=bool(section.get("release_on_close", False)),
+                             start_timeout_s=float(section.get("start_timeout_s", 20.0)))  # fmt: skip
 
 
 def _check_starts_within_limits(home: StretchJointState, offsets: tuple[tuple[float, float], ...]) -> None:
