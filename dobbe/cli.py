@@ -94,8 +94,20 @@ def main(argv: list[str] | None = None) -> int:
     h.add_argument("--pretrain-epochs", type=int, default=2)
     h.add_argument("--size", default="640x480")
     h.add_argument("--no-shadows", action="store_true")
+    hm = sub.add_parser("homes", help="record, convert and check one task in many numbered homes (sim.homes), "
+                        "in parallel and resumable; never an evaluation home")  # fmt: skip
+    hm.add_argument("--task", required=True, help="simulated task (see `sim-stick tasks`)")
+    hm.add_argument("--homes", type=int, required=True, help="number of homes")
+    hm.add_argument("--demos-per-home", type=int, required=True, help="demonstrations per home")
+    hm.add_argument("--first-home", type=int, default=0, help="the first home's number (default 0)")
+    hm.add_argument("--out", type=Path, default=None, help="corpus folder (default runs/homes/TASK)")
+    hm.add_argument("--workers", type=int, default=0, help="parallel home processes (default: one per core)")
+    hm.add_argument("--size", default="640x480", help="camera RGB size (default 640x480)")
+    hm.add_argument("--no-shadows", action="store_true", help="render without shadows (faster)")
     args = p.parse_args(argv)
 
+    if args.command == "homes":
+        return _homes(args)
     if args.command == "demo":
         from dataclasses import replace
 
@@ -141,6 +153,22 @@ def main(argv: list[str] | None = None) -> int:
     print(body)
     print(json.dumps(rows))
     return 0
+
+
+def _homes(args: argparse.Namespace) -> int:
+    from .homes import describe, record_homes
+
+    homes = list(range(args.first_home, args.first_home + args.homes))
+    out = args.out or Path("runs/homes") / args.task
+    try:
+        summary = record_homes(out, args.task, homes, args.demos_per_home, parse_size(args.size),
+                               not args.no_shadows, args.workers)  # fmt: skip
+    except ValueError as e:
+        print(f"dobbe homes: {e}", file=sys.stderr)
+        return 2
+    print(describe(summary))
+    print(json.dumps(summary), flush=True)
+    return 1 if summary["failed"] else 0
 
 
 def _conditions_args(p: argparse.ArgumentParser, default: str | None = None) -> None:

@@ -37,6 +37,7 @@ class RecordJob:
     orientation: str
     shadows: bool
     depth_faults: bool
+    home: int | None = None  # a numbered home (sim.homes) instead of the scene seed's room and fixture
 
 
 @dataclass
@@ -52,7 +53,7 @@ def record_one(job: RecordJob) -> RecordResult:
     from .stick import StickSim  # imported in the worker (spawn): keeps the parent light
 
     t0 = time.perf_counter()
-    task = tasks.make(job.task, seed=job.seed, shadows=job.shadows)
+    task = tasks.make(job.task, seed=job.seed, shadows=job.shadows, home=job.home)
     starts = task.stick_starts(job.grid)
     start = starts[job.index % len(starts)]
     rng = np.random.default_rng([job.seed, job.index])
@@ -112,6 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--grid", type=_size, default=(5, 5), metavar="CxR", help="start grid, lateral x vertical (default 5x5)"
     )
     r.add_argument("--seed", type=int, default=0, help="scene seed: fixture pose, colours, lighting (default 0)")
+    r.add_argument("--home", type=int, default=None,
+                   help="a numbered home (sim.homes: room, furniture, lights, fixture style) instead of the seed's scene")  # fmt: skip
     r.add_argument("--out", type=Path, required=True, help="folder for the .r3d files")
     r.add_argument("--size", type=_size, default=(640, 480), metavar="WxH",
                    help="RGB size of the landscape camera (default 640x480; depth is always 256x192)")  # fmt: skip
@@ -144,7 +147,7 @@ def run_record(args: argparse.Namespace) -> int:
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = [RecordJob(args.task, args.seed, i, args.grid, args.out, args.size,
-                      "portrait" if args.portrait else "landscape", not args.no_shadows, args.depth_faults)
+                      "portrait" if args.portrait else "landscape", not args.no_shadows, args.depth_faults, args.home)
             for i in range(args.n)]  # fmt: skip
     t0 = time.perf_counter()
     results = record(jobs, args.workers, progress=not args.quiet)

@@ -31,13 +31,14 @@ class MJCFParts:
     equality: list[str] = field(default_factory=list)
     actuators: list[str] = field(default_factory=list)
     contact: list[str] = field(default_factory=list)
+    headlight: str = 'ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0 0 0"'
 
     def xml(self, model_name: str = "home") -> str:
         return f"""<mujoco model="{model_name}">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{TIMESTEP:.8f}" cone="elliptic" impratio="10" integrator="implicitfast"/>
   <visual>
-    <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
+    <headlight {self.headlight}/>
     <quality shadowsize="1024" offsamples="0"/>  <!-- no MSAA: frames are downscaled 2.5x to 256 anyway; 2x faster on llvmpipe -->
     <map znear="0.005" zfar="30"/>
   </visual>

@@ -158,6 +158,14 @@ def reflective_depth(depth: np.ndarray, rng: np.random.Generator, severity: floa
     return d
 
 
+def scene_metadata(task: Task) -> dict:
+    """What a recording says about its scene: the task and its scene seed, or the task and its numbered home (no
+    scene seed then: provenance reads a seed as the scene a policy is evaluated in, and a home is not one)."""
+    if task.home is None:
+        return {"task": task.name, "seed": task.seed}
+    return {"task": task.name, "home": task.home.number}
+
+
 def min_jerk(s: float) -> float:
     s = min(max(s, 0.0), 1.0)
     return s**3 * (10 - 15 * s + 6 * s * s)
@@ -286,7 +294,7 @@ class StickSim:
             k = to_portrait_intrinsics(k, w)
             w, h, dw, dh = h, w, dh, dw
         return R3DWriter(out, w, h, dw, dh, k, fps=FPS, jpeg_quality=jpeg_quality,
-                         extra_metadata={"simulator": {"task": self.task.name, "seed": self.task.seed}})  # fmt: skip
+                         extra_metadata={"simulator": scene_metadata(self.task)})  # fmt: skip
 
     def _record(self, writer: R3DWriter, i: int, orientation: str) -> None:
         rgb, depth = self.camera.render(self.data)

@@ -66,14 +66,30 @@ class Task(abc.ABC):
     start_distance: ClassVar[float] = 0.35
     # The bodies (children of the world) that make the fixture, moved together when it is displaced.
     fixture_bodies: ClassVar[tuple[str, ...]] = ("cabinet",)
+    # The fixture a numbered home shares among families (drawer_close pushes shut its home's drawer_open drawer).
+    home_family: ClassVar[str | None] = None
 
-    def __init__(self, seed: int = 0, shadows: bool = True):
+    def __init__(self, seed: int = 0, shadows: bool = True, home: int | None = None):
+        """``home``: a numbered home (``sim.homes``) instead of the scene-seed room and fixture; ``seed`` then only
+        names the scene in the recordings' noise streams."""
         self.seed = seed
         self.shadows = shadows
         # Additions to the scene after the room and the fixture (``sim.conditions``); none in the nominal scene.
         self.scene_edits: list[Callable[[MJCFParts], None]] = []
-        self.rng = np.random.default_rng(seed)
-        self.sample(self.rng)
+        if home is None:
+            self.home = None
+            self.rng = np.random.default_rng(seed)
+            self.sample(self.rng)
+        else:
+            from ..homes import Home, home_rng
+
+            self.home = Home.draw(home)
+            self.rng = home_rng(home, self.family)
+            self.sample_home(self.rng, self.home)
+
+    @property
+    def family(self) -> str:
+        return self.home_family or self.name
 
     # ---- to implement
     @abc.abstractmethod
@@ -100,6 +116,21 @@ class Task(abc.ABC):
         """Free horizontal surfaces by the fixture where things can stand: (centre, half extents x y), in the
         fixture frame; default none."""
         return []
+
+    def sample_home(self, rng: np.random.Generator, home) -> None:
+        """Draw the fixture in a numbered home (``sim.homes.Home``): styles, sizes and handles vary as between
+        homes, the materials follow the home's."""
+        raise NotImplementedError(f"{self.name} has no numbered homes")
+
+    def footprint(self) -> tuple[np.ndarray, np.ndarray]:
+        """The fixture and the units beside it on the floor: (centre x y, half extents x y) in the fixture frame."""
+        return np.array([0.0, 0.25]), np.array([0.3, 0.25])
+
+    def world_footprint(self):
+        from ..homes import Footprint
+
+        centre, half = self.footprint()
+        return Footprint(self.to_world([*centre, 0.0])[:2], np.asarray(half, float), self.yaw)
 
     def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Set the fixture's initial state (e.g. a drawer already open); default: as built."""
@@ -133,8 +164,18 @@ class Task(abc.ABC):
 
     def parts(self) -> MJCFParts:
         parts = MJCFParts()
-        add_room(parts, np.random.default_rng(self.seed + 7919), shadows=self.shadows)
-        self.add_fixture(parts)
+        if self.home is None:
+            add_room(parts, np.random.default_rng(self.seed + 7919), shadows=self.shadows)
+            self.add_fixture(parts)
+        else:
+            from ..homes import add_clutter, home_rng
+
+            furniture = self.home.add_room(parts, self.world_footprint(), shadows=self.shadows)
+            self.add_fixture(parts)
+            tops = [(self.to_world(c), h, self.yaw) for c, h in self.surfaces()]
+            tops += [(np.array([*f.footprint.centre, f.height]), 0.9 * f.footprint.half, f.footprint.yaw)
+                     for f in furniture if f.kind in ("table", "sideboard", "fridge")]  # fmt: skip
+            self.clutter = add_clutter(parts, home_rng(self.home.number, self.family, "clutter"), tops)
         for edit in self.scene_edits:
             edit(parts)
         return parts
