@@ -139,10 +139,12 @@ class VideoSpec:
         return info
 
 
-# GOP 2 as LeRobot's encoder default: any frame decodes after at most one other.
-RGB_VIDEO = VideoSpec("libx264", "yuv420p", 256, 256, 3, {"g": "2", "crf": "23", "preset": "veryfast"})
+# GOP 2 as LeRobot's encoder default: any frame decodes after at most one other. No B-frames: LeRobot's
+# PyAV reader seeks to the last keyframe by decode time and stops at the first frame shown at or after
+# the query, so a keyframe coded ahead of a B-frame (x265's default) makes that B-frame's query fail.
+RGB_VIDEO = VideoSpec("libx264", "yuv420p", 256, 256, 3, {"g": "2", "crf": "23", "preset": "veryfast", "bf": "0"})
 DEPTH_VIDEO = VideoSpec("libx265", "gray12le", 256, 192, 1,
-                        {"g": "2", "crf": "30", "preset": "ultrafast", "x265-params": "lossless=1:log-level=error"},
+                        {"g": "2", "crf": "30", "preset": "ultrafast", "x265-params": "lossless=1:bframes=0:log-level=error"},
                         is_depth_map=True)  # fmt: skip
 
 

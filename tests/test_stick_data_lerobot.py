@@ -183,6 +183,54 @@ def test_video_frame_at_from_timestamp_plus_i_over_fps_is_frame_i(exported, meta
         np.testing.assert_array_equal(codes, quantizer.quantize(depth[i]))  # lossless HEVC: the exact codes
 
 
+def episode_frame_times(exported: Path, info: dict, episodes: list[dict]) -> dict[str, list[np.ndarray]]:
+    """Per video key and episode: the file time LeRobot asks for at each frame, ``from_timestamp`` plus
+    the parquet ``timestamp`` (float32, as LeRobot reads it)."""
+    table = pq.read_table(exported / "data/chunk-000/file-000.parquet")
+    out = {}
+    for key in VIDEO_KEYS:
+        out[key] = []
+        for e in episodes:
+            ts = table.slice(e["dataset_from_index"], e["length"]).column("timestamp").to_numpy()
+            out[key].append(e[f"videos/{key}/from_timestamp"] + ts.astype(np.float64))
+    return out
+
+
+def test_every_decoded_frame_time_is_its_parquet_timestamp(exported, meta):
+    info, episodes, _ = meta
+    wanted = episode_frame_times(exported, info, episodes)
+    for key in VIDEO_KEYS:
+        path = exported / info["video_path"].format(video_key=key, chunk_index=0, file_index=0)
+        with av.open(str(path)) as c:
+            decoded = np.array([float(f.pts * f.time_base) for f in c.decode(video=0)])
+        expected = np.concatenate(wanted[key])
+        assert len(decoded) == len(expected), key  # no frame dropped or duplicated by the encoder
+        np.testing.assert_allclose(decoded, expected, rtol=0, atol=1e-4, err_msg=key)
+
+
+def lerobot_pyav_query(path: Path, timestamp: float) -> float:
+    """The frame time LeRobot 0.4.4's ``pyav`` backend returns for a query (torchvision's VideoReader):
+    seek to the keyframe before the time, decode until a frame at or after it, take the closest."""
+    with av.open(str(path)) as c:
+        s = c.streams.video[0]
+        c.seek(int(round(timestamp / s.time_base)), backward=True, any_frame=False, stream=s)
+        loaded = []
+        for f in c.decode(video=0):
+            loaded.append(float(f.pts * f.time_base))
+            if loaded[-1] >= timestamp:
+                break
+    return min(loaded, key=lambda t: abs(t - timestamp))
+
+
+def test_lerobots_pyav_seek_finds_every_frame_within_its_tolerance(exported, meta):
+    info, episodes, _ = meta
+    for key, per_episode in episode_frame_times(exported, info, episodes).items():
+        path = exported / info["video_path"].format(video_key=key, chunk_index=0, file_index=0)
+        for e, times in zip(episodes, per_episode, strict=True):
+            missed = [i for i, t in enumerate(times) if abs(lerobot_pyav_query(path, t) - t) >= 1e-4]
+            assert not missed, (key, e["episode_index"], missed)  # LeRobot's tolerance_s is 1e-4 s
+
+
 def test_depth_quantisation_error_is_within_half_a_step():
     q = lerobot.DepthQuantizer()
     d = np.linspace(0.02, 9.9, 5000, dtype=np.float32)
