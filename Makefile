@@ -2,7 +2,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup test test-slow demo bench lint clean
+.PHONY: setup test test-slow test-lerobot demo bench lint clean
 
 setup:
 	@VENV=$(VENV) bash scripts/setup.sh
@@ -12,6 +12,10 @@ test: setup
 
 test-slow: setup
 	$(PY) -m pytest -q -m slow
+
+# Real LeRobot (installed once into .venv-lerobot, or $$LEROBOT_VENV) reads every item of an export.
+test-lerobot: setup
+	$(PY) -m pytest -q -m lerobot
 
 demo: setup
 	$(PY) -m dobbe demo

@@ -1,7 +1,9 @@
 """The LeRobot dataset format v3.0: what its files hold, written and read without the ``lerobot`` package.
 
-LeRobot (>= 0.5) needs Python >= 3.12 and a CUDA torch, so it cannot live beside our CPU torch; its
-v3.0 layout is plain parquet, JSON and MP4, so we write and read it with pyarrow and PyAV. The facts
+LeRobot (>= 0.5) needs Python >= 3.12 and a CUDA torch, and 0.4.4 (the last release for Python 3.11)
+pins torch < 2.11, so it cannot live beside our CPU torch; its v3.0 layout is plain parquet, JSON and
+MP4, so we write and read it with pyarrow and PyAV (``tests/test_stick_data_lerobot_real.py`` reads an
+export with real LeRobot 0.4.4 in a venv of its own). The facts
 below mirror LeRobot's own writer (``lerobot/datasets/utils.py`` paths and sizes,
 ``dataset_metadata.py`` episode columns, ``compute_stats.py`` statistics, ``video_utils.py``
 ``get_video_info``, ``configs/video.py`` and ``depth_utils.py`` for depth):
