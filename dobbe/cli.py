@@ -65,6 +65,12 @@ def main(argv: list[str] | None = None) -> int:
                         "each one): --episodes per condition, resumable, a table with 95 %% Wilson intervals")  # fmt: skip
     e.add_argument("--episodes", type=int, default=None, help="episodes per condition (default 50)")
     e.add_argument("--workers", type=int, default=0, help="parallel episode processes (default: one per core)")
+    e.add_argument("--done", action="store_true",
+                   help="with --conditions: episodes end on the policy's done head (method=chunk), success is the "
+                        "sim's check at the end; reports the head's precision and recall")  # fmt: skip
+    e.add_argument("--retries", type=int, default=0,
+                   help="with --conditions: attempts after one that ends without done or success (step limit, "
+                        "blocked, refused), from the same start, the scene left as it was")  # fmt: skip
     s = sub.add_parser("suite", help="every sim task family -> a results table in docs/results.md")
     _common(s, "runs/suite")
     s.add_argument("--tasks", nargs="+", default=None, help="subset of task families")
@@ -247,12 +253,22 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def done_line(scores: dict) -> str:
+    def share(v):
+        return "n/a" if v is None else f"{100 * v:.0f} %"
+
+    return (
+        f"done ended {scores['done']} of {scores['episodes']} single-attempt episodes, precision "
+        f"{share(scores['precision'])}, recall {share(scores['recall'])}; mean tries {scores['mean_tries']:.2f}"
+    )
+
+
 def _eval_conditions(args: argparse.Namespace) -> int:
     import time
 
     from sim import conditions
 
-    from .trials import EPISODES, evaluate_conditions, rates, rates_table, summary
+    from .trials import EPISODES, done_scores, evaluate_conditions, rates, rates_table, summary
 
     try:
         cells = [c.label for c in conditions.parse(args.conditions)]
@@ -265,10 +281,15 @@ def _eval_conditions(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     results = evaluate_conditions(args.checkpoint, args.task, cells, seed=args.seeds[0], episodes=args.episodes or EPISODES,
                                   out=args.out, rgb_size=parse_size(args.size), backend=args.backend,
-                                  workers=args.workers)  # fmt: skip
+                                  workers=args.workers, done=args.done, retries=args.retries)  # fmt: skip
     per_cell = rates(results)
     print(rates_table(per_cell))
-    print(json.dumps(summary(args.checkpoint, args.task, args.seeds[0], per_cell, time.perf_counter() - t0)))
+    report = summary(args.checkpoint, args.task, args.seeds[0], per_cell, time.perf_counter() - t0)
+    if args.done or args.retries:
+        report["done"] = {cell: done_scores(rs) for cell, rs in results.items()}
+        for cell, scores in report["done"].items():
+            print(f"{cell}: {done_line(scores)}")
+    print(json.dumps(report))
     return 0
 
 

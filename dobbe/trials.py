@@ -65,6 +65,8 @@ class EpisodeJob:
     rgb_size: tuple[int, int]
     backend: str
     result_file: str
+    done: bool = False  # episodes end on the policy's done head; success is the sim's check at the end
+    retries: int = 0
 
     @property
     def start(self) -> int:
@@ -75,8 +77,10 @@ def checkpoint_id(path: Path) -> str:
     return hashlib.sha1(Path(path).read_bytes()).hexdigest()[:16]
 
 
-def default_out(checkpoint: Path, task: str, seed: int) -> Path:
-    return Path(checkpoint).resolve().parent / "conditions" / f"{task}_seed{seed}"
+def default_out(checkpoint: Path, task: str, seed: int, ending: dict | None = None) -> Path:
+    ending = ending or NO_RETRIES
+    mode = ("_done" if ending["done"] else "") + (f"_retries{ending['retries']}" if ending["retries"] else "")
+    return Path(checkpoint).resolve().parent / "conditions" / f"{task}_seed{seed}{mode}"
 
 
 def cell_dir(out: Path, cell: str) -> Path:
@@ -84,14 +88,17 @@ def cell_dir(out: Path, cell: str) -> Path:
 
 
 def _claim_run(out: Path, checkpoint: Path, task: str, seed: int, rgb_size: tuple[int, int], cells: list[str],
-               used: dict) -> dict[str, dict]:  # fmt: skip
-    """Results in ``out`` are only ever of one checkpoint, task, scene and camera size, and each cell's of one
-    backend: ``used`` (``robot_server.runner.policy_record``) is recorded for the cells that have none yet, and a
-    cell recorded with another backend is refused. Returns the record of each of ``cells``."""
-    identity = {"checkpoint": checkpoint_id(checkpoint), "task": task, "seed": seed, "rgb_size": list(rgb_size)}
+               used: dict, ending: dict | None = None) -> dict[str, dict]:  # fmt: skip
+    """Results in ``out`` are only ever of one checkpoint, task, scene, camera size and way of ending episodes
+    (``ending``: done and retries), and each cell's of one backend: ``used`` (``robot_server.runner.policy_record``)
+    is recorded for the cells that have none yet, and a cell recorded with another backend is refused. Returns the
+    record of each of ``cells``."""
+    ending = ending or dict(NO_RETRIES)
+    identity = {"checkpoint": checkpoint_id(checkpoint), "task": task, "seed": seed, "rgb_size": list(rgb_size),
+                **ending}  # fmt: skip
     f = out / RUN_FILE
     run = json.loads(f.read_text()) if f.is_file() else dict(identity)
-    old = {key: run.get(key) for key in identity}
+    old = {key: run.get(key, NO_RETRIES.get(key)) for key in identity}
     if old != identity:
         raise ValueError(f"{f}: results of another evaluation ({old}); pass another --out or delete it")
     recorded = run.setdefault("cells", {})
@@ -129,6 +136,8 @@ def _unrecorded_episodes(out: Path, cell: str, used: dict) -> None:
               f"counted as {used['backend']} ({used['precision']})", file=sys.stderr)  # fmt: skip
 
 
+NO_RETRIES = {"done": False, "retries": 0}  # episodes end on the sim's check, one attempt each
+
 _WORKER: dict = {}  # per process: the loaded policy (under "key": checkpoint, backend) and the kinematics
 
 
@@ -164,7 +173,7 @@ def run_episode(job: EpisodeJob) -> dict:
     acting, kinematics = _shared(job.checkpoint, job.backend)
     cell = conditions.parse_cell(job.cell)
     env = conditions.episode_env(job.task, job.seed, cell.conditions, [job.seed, job.index], rgb_size=job.rgb_size)
-    session = sim_session(env, acting, kinematics, job.task)
+    session = sim_session(env, acting, kinematics, job.task, done=job.done, retries=job.retries)
     try:
         from robot_server.runner import run_one
 
@@ -177,20 +186,22 @@ def run_episode(job: EpisodeJob) -> dict:
     return result
 
 
-def sim_session(env, acting, kinematics, task: str):
+def sim_session(env, acting, kinematics, task: str, done: bool = False, retries: int = 0):
     """The robot server's session (default safety, nothing recorded) around a prepared simulated Stretch,
-    keeping the worker's policy and kinematics."""
+    keeping the worker's policy and kinematics; ``done``/``retries`` as ``robot-server``'s settings."""
     from robot_server.cameras.sim import SimCamera
     from robot_server.robots.sim import SimRobot
     from robot_server.runner import assemble_session
 
     robot = SimRobot(env)
     # a loaded policy has no close(): the session's close leaves it to the worker's next episode
-    return assemble_session({"task": task, "record": False}, acting, robot, SimCamera(env), robot.success, kinematics)
+    cfg = {"task": task, "record": False, "done": done, "retries": retries}
+    return assemble_session(cfg, acting, robot, SimCamera(env), robot.success, kinematics)
 
 
 def plan(checkpoint: Path, task: str, seed: int, cells: list[str], episodes: int, out: Path,
-         rgb_size: tuple[int, int], backend: str) -> tuple[list[EpisodeJob], dict[str, list[dict]]]:  # fmt: skip
+         rgb_size: tuple[int, int], backend: str,
+         ending: dict | None = None) -> tuple[list[EpisodeJob], dict[str, list[dict]]]:  # fmt: skip
     """The jobs still to run and the results already on disk, per cell. Jobs go episode by episode across the
     cells, so an interrupted (or still running) evaluation has every cell's first episodes."""
     jobs, done = [], {cell: [] for cell in cells}
@@ -200,26 +211,30 @@ def plan(checkpoint: Path, task: str, seed: int, cells: list[str], episodes: int
             if f.is_file():
                 done[cell].append(json.loads(f.read_text()))
             else:
-                jobs.append(EpisodeJob(str(checkpoint), task, seed, cell, i, rgb_size, backend, str(f)))
+                jobs.append(EpisodeJob(str(checkpoint), task, seed, cell, i, rgb_size, backend, str(f),
+                                       **(ending or NO_RETRIES)))  # fmt: skip
     return jobs, done
 
 
 def evaluate_conditions(checkpoint: Path, task: str, cells: list[str], seed: int = 0, episodes: int = EPISODES,
                         out: Path | None = None, rgb_size: tuple[int, int] = (640, 480), backend: str = "auto",
-                        workers: int = 0, progress: bool = True) -> CellResults:  # fmt: skip
+                        workers: int = 0, progress: bool = True, done: bool = False,
+                        retries: int = 0) -> CellResults:  # fmt: skip
     """Per cell, the results of its ``episodes`` episodes (run now or read back from ``out``), with the record of
-    the policy that ran them."""
+    the policy that ran them. ``done``: episodes end on the policy's done head (success judged at the end);
+    ``retries``: attempts after one that ends without it (``robot_server.runner.RETRY_ON``)."""
     from robot_server.runner import policy_record
     from sim import conditions
 
     for c in cells:
         conditions.parse_cell(c)  # unknown names fail here, before any work
     checkpoint = Path(checkpoint).resolve()
-    out = Path(out) if out is not None else default_out(checkpoint, task, seed)
+    ending = {"done": bool(done), "retries": int(retries)}
+    out = Path(out) if out is not None else default_out(checkpoint, task, seed, ending)
     out.mkdir(parents=True, exist_ok=True)
     used = policy_record(_load_policy(str(checkpoint), backend))
-    records = _claim_run(out, checkpoint, task, seed, rgb_size, cells, used)
-    jobs, results = plan(checkpoint, task, seed, cells, episodes, out, rgb_size, used["backend"])
+    records = _claim_run(out, checkpoint, task, seed, rgb_size, cells, used, ending)
+    jobs, results = plan(checkpoint, task, seed, cells, episodes, out, rgb_size, used["backend"], ending)
     if jobs:
         skipped = sum(map(len, results.values()))
         if skipped and progress:
@@ -254,6 +269,20 @@ def rates(results: dict[str, list[dict]]) -> dict[str, CellRate]:
     policy = getattr(results, "policy", {})
     return {cell: CellRate(sum(bool(r["success"]) for r in rs), len(rs), policy.get(cell))
             for cell, rs in results.items()}  # fmt: skip
+
+
+def done_scores(results: list[dict]) -> dict:
+    """The done head against the simulator's check, over the episodes of one attempt (a retry changes what the
+    next attempt sees): precision = P(the check holds | done ended it), recall = P(done ended it | the check held
+    at some step); and the mean number of attempts over every episode."""
+    single = [r for r in results if int(r.get("tries") or 1) == 1]
+    done = [r for r in single if r["end_reason"] == "done"]
+    tp = sum(bool(r["success"]) for r in done)
+    missed = sum(r["end_reason"] != "done" and r.get("success_seen_at") is not None for r in single)
+    tries = [int(r.get("tries") or 1) for r in results]
+    return {"episodes": len(single), "done": len(done), "done_and_success": tp, "success_but_no_done": missed,
+            "precision": tp / len(done) if done else None, "recall": tp / (tp + missed) if tp + missed else None,
+            "mean_tries": sum(tries) / len(tries) if tries else None}  # fmt: skip
 
 
 def describe(cell: str) -> str:

@@ -6,6 +6,11 @@ that cannot be executed safely holds the robot: a lost or stale camera ends the 
 action or an unavailable policy is skipped, and ``max_rejected_in_a_row`` of those end it too; a commanded
 move that does not arrive holds the robot, and ``max_blocked_in_a_row`` of those in a row end the episode as
 ``blocked``, naming the joints that did not arrive.
+
+A policy with a memory (``reset()``: a history of frames, the chunks it predicted) is reset at the start of
+every episode. A policy that says how sure it is that the task is done (``progress`` after each ``act``, against
+its ``done_threshold``) ends the episode as ``done`` when ``stop_on_done`` is set: the robot holds instead of
+taking that step's action. The real robot has no success check, so that is how its episodes end by themselves.
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ class StepRecord:
     seconds: dict[str, float]  # observe, act, plan, command (the move itself), total_compute
     pending: tuple[str, ...] = ()  # the joints that had not arrived when the move's wait ended
     camera_goal: list[list[float]] | None = None  # 4x4 planned camera link pose, root frame (None: no plan)
+    progress: float | None = None  # the policy's done probability for this step's frame (None: it has no such head)
 
     @property
     def executed(self) -> bool:
@@ -61,11 +67,14 @@ class EpisodeResult:
     start: int
     success: bool
     steps: int
-    end_reason: str  # success | max_steps | camera_lost | stale_frame | robot_stopped | rejected | blocked | stopped
+    # success | done | max_steps | camera_lost | stale_frame | robot_stopped | rejected | blocked | stopped
+    end_reason: str
     seconds: float  # wall clock
     records: list[StepRecord] = field(default_factory=list)
     camera_path: list[list[float]] = field(default_factory=list)  # camera positions, root frame
     message: str = ""  # what ended the episode, in words (a lost camera, the run-stop)
+    success_seen_at: int | None = None  # watching without ending on it: the first step the success check held
+    tries: list[dict] = field(default_factory=list)  # with retries: every attempt's summary, this one last
 
     def summary(self) -> dict:
         compute = [r.seconds["total_compute"] for r in self.records]
@@ -73,6 +82,8 @@ class EpisodeResult:
             "start": self.start, "success": self.success, "steps": self.steps, "end_reason": self.end_reason,
             "message": self.message, "seconds": round(self.seconds, 3), "executed": sum(r.executed for r in self.records),
             "median_compute_ms": round(1000 * float(np.median(compute)), 2) if compute else None,
+            "success_seen_at": self.success_seen_at, "tries": len(self.tries) or 1,
+            "attempts": [t["end_reason"] for t in self.tries] or [self.end_reason],
         }  # fmt: skip
 
 
@@ -84,13 +95,26 @@ def blocked_message(record: StepRecord, moves: int) -> str:
     )
 
 
+def done_threshold(policy: ActingPolicy) -> float | None:
+    """The probability at which the policy calls its task done; None when it has no done head."""
+    threshold = getattr(policy, "done_threshold", None)
+    return None if threshold is None else float(threshold)
+
+
 class ControlLoop:
     def __init__(self, robot: Robot, camera: Camera, policy: ActingPolicy, planner: MotionPlanner,
-                 kinematics: StretchKinematics, clock: Callable[[], float] = time.monotonic):  # fmt: skip
+                 kinematics: StretchKinematics, clock: Callable[[], float] = time.monotonic,
+                 stop_on_done: bool = False):  # fmt: skip
         self.robot, self.camera, self.policy, self.planner = robot, camera, policy, planner
         self.kinematics = kinematics
         self.safety = planner.safety
         self.clock = clock
+        if stop_on_done and done_threshold(policy) is None:
+            raise ValueError("stop_on_done: this policy has no done head (train one with method=chunk)")
+        self.stop_on_done = stop_on_done
+
+    def _is_done(self, progress: float | None) -> bool:
+        return self.stop_on_done and progress is not None and progress >= done_threshold(self.policy)
 
     def observe(self) -> CameraFrame:
         """The next frame, or ``CameraLost`` when none comes in time or it is older than the deadline."""
@@ -118,6 +142,9 @@ class ControlLoop:
             plan_error = None
         except PolicyUnavailable as e:
             action, plan_error = None, f"no action: {e}"
+        progress = getattr(self.policy, "progress", None) if plan_error is None else None
+        if self._is_done(progress):
+            plan_error = "done"
         t2 = self.clock()
         plan = self.planner.plan(action, joints) if plan_error is None else StepPlan(None, None, plan_error)
         if plan.executable and self.clock() - frame.timestamp > self.safety.max_command_age_s:
@@ -138,22 +165,26 @@ class ControlLoop:
         seconds = {"observe": t1 - t0, "act": t2 - t1, "plan": t3 - t2, "command": t4 - t3, "total_compute": t3 - t0}
         record = StepRecord(index, plan.reason, None if plan.action is None else plan.action.tolist(), plan.clipped,
                             plan.gripper_closed, plan.targets, joints.as_dict(), after.as_dict(), reached,
-                            seconds, tuple(pending),
-                            None if plan.camera_goal is None else plan.camera_goal.tolist())  # fmt: skip
+                            seconds, tuple(pending), None if plan.camera_goal is None else plan.camera_goal.tolist(),
+                            None if progress is None else float(progress))  # fmt: skip
         if recorder is not None:
             recorder.add_step(record.__dict__)
         return record
 
     def run_episode(self, start: int, success: Callable[[], bool] | None = None, max_steps: int | None = None,
-                    recorder: EpisodeRecorder | None = None,
-                    should_stop: Callable[[], bool] = lambda: False) -> EpisodeResult:  # fmt: skip
-        """Steps from wherever the robot is (the caller moved it to ``start``) until success, the step
-        limit, a lost camera, a robot that stops (``RobotStopped``: its run-stop), too many refused steps,
-        or ``should_stop()``."""
+                    recorder: EpisodeRecorder | None = None, should_stop: Callable[[], bool] = lambda: False,
+                    end_on_success: bool = True) -> EpisodeResult:  # fmt: skip
+        """Steps from wherever the robot is (the caller moved it to ``start``) until success, the policy's
+        ``done``, the step limit, a lost camera, a robot that stops (``RobotStopped``: its run-stop), too many
+        refused steps, or ``should_stop()``. ``end_on_success=False`` watches ``success`` without ending on it
+        (``success_seen_at``): how the done head is measured against the simulator's check."""
         limit = min(max_steps or self.safety.max_steps, self.safety.max_steps)
         t0 = time.perf_counter()
         result = EpisodeResult(start, False, 0, "max_steps", 0.0)
         rejected, blocked = 0, 0
+        reset = getattr(self.policy, "reset", None)
+        if reset is not None:
+            reset()  # a history or a chunk from the last episode says nothing about this one
         try:
             try:
                 result.camera_path.append(self.kinematics.camera_pose(self.robot.joints())[:3, 3].tolist())
@@ -178,11 +209,17 @@ class ControlLoop:
                 result.steps = i + 1
                 after = StretchJointState(**record.joints_after)  # as read at the end of the step
                 result.camera_path.append(self.kinematics.camera_pose(after)[:3, 3].tolist())
+                if record.reason == "done":
+                    result.end_reason = "done"
+                    break
                 rejected = 0 if record.executed else rejected + 1
                 blocked = blocked + 1 if record.reached is False else 0
                 if success is not None and success():
-                    result.success, result.end_reason = True, "success"
-                    break
+                    if end_on_success:
+                        result.success, result.end_reason = True, "success"
+                        break
+                    if result.success_seen_at is None:
+                        result.success_seen_at = i
                 if rejected >= self.safety.max_rejected_in_a_row:
                     result.end_reason = "rejected"
                     self.robot.hold()

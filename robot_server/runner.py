@@ -25,7 +25,7 @@ from stick_data.atomic import write_bytes_atomic
 from .episode_log import EpisodeRecorder
 from .interfaces import Camera, CameraLost, Robot, RobotStopped
 from .kinematics import VARIABLES, StretchKinematics
-from .loop import ActingPolicy, ControlLoop, EpisodeResult
+from .loop import ActingPolicy, ControlLoop, EpisodeResult, done_threshold
 from .planner import MotionPlanner
 from .registry import make_camera, make_robot, refuse_unknown_keys
 from .safety import SafetyConfig
@@ -41,6 +41,8 @@ class Session:
     log_dir: Path | None
     task: str
     view: str | None = None  # "rerun": every episode to a Rerun viewer, or an .rrd beside its log
+    done: bool = False  # episodes end when the policy calls its task done (its done head); success is judged after
+    retries: int = 0  # an attempt that ends without done or success (RETRY_ON) is tried again from its start
 
     def close(self) -> None:
         for part in (self.camera, self.robot, self.policy):
@@ -115,7 +117,8 @@ def assemble_session(cfg: dict, acting: ActingPolicy, robot: Robot, camera: Came
     threshold = cfg.get("gripper_threshold")
     threshold = acting.gripper_threshold if threshold is None else float(threshold)
     planner = MotionPlanner(kinematics, threshold, SafetyConfig.from_dict(cfg.get("safety")))
-    loop = ControlLoop(robot, camera, acting, planner, kinematics)
+    done = stop_on_done(cfg, acting, judge)
+    loop = ControlLoop(robot, camera, acting, planner, kinematics, stop_on_done=done)
     log_dir = Path(cfg["log_dir"]) if cfg.get("record", True) and cfg.get("log_dir") else None
     view = cfg.get("view")
     if view not in VIEWS:
@@ -126,17 +129,33 @@ def assemble_session(cfg: dict, acting: ActingPolicy, robot: Robot, camera: Came
         if not viewer_listening():
             raise ValueError("view=rerun: no Rerun viewer is running here and nothing is recorded (record=false or "
                              "no log_dir), so there is nowhere to put the episodes: start `rerun` or set log_dir")  # fmt: skip
-    return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")), view)
+    retries = int(cfg.get("retries") or 0)
+    if retries < 0:
+        raise ValueError(f"retries must be >= 0, got {retries}")
+    return Session(robot, camera, acting, loop, judge, log_dir, str(cfg.get("task", "task")), view, done, retries)
 
 
 VIEWS = (None, "rerun")
 
 
-def episode_recorder(session: Session, number: int):
+def stop_on_done(cfg: dict, acting: ActingPolicy, judge: Callable[[], bool] | None) -> bool:
+    """``done``: true, false, or null (the default): on where nothing else can tell that the task is done (a robot
+    without a success check, i.e. the real one) and the policy has a done head; off in simulation, whose check
+    ends the episodes unless ``done=true`` asks to measure the head instead."""
+    setting = cfg.get("done")
+    has_head = done_threshold(acting) is not None
+    if setting is None:
+        return has_head and judge is None
+    if bool(setting) and not has_head:
+        raise ValueError("done=true: this policy has no done head (policy-train method=chunk trains one)")
+    return bool(setting)
+
+
+def episode_recorder(session: Session, number: int, try_number: int = 1):
     """The episode log (``log_dir``) and, with ``view=rerun``, the Rerun view, fed as one; None: neither."""
     from .viewer import Recorders, RerunEpisode
 
-    name = f"episode_{number:03d}"
+    name = f"episode_{number:03d}" + (f"_try{try_number}" if try_number > 1 else "")
     log = EpisodeRecorder(session.log_dir, name) if session.log_dir else None
     view = RerunEpisode(session.log_dir, name) if session.view == "rerun" else None
     return None if log is None and view is None else Recorders(log, view)
@@ -152,26 +171,83 @@ def build_session(cfg: dict) -> Session:
 def run_one(session: Session, start: int, number: int, ask: Callable[[str], str] = input,
             should_stop: Callable[[], bool] = lambda: False, go_to_start: bool = True,
             max_steps: int | None = None) -> EpisodeResult:  # fmt: skip
+    """One episode from ``start``: up to ``1 + session.retries`` attempts, each logged on its own; the last one's
+    result, judged, with every attempt's summary in ``tries``."""
     if go_to_start:
-        try:
-            moved = session.robot.start(start)
-        except RobotStopped as e:  # e.g. the run-stop is on: no episode, nothing logged, nobody asked
-            session.robot.hold()
-            return EpisodeResult(start, False, 0, "robot_stopped", 0.0, message=str(e))
-        if not moved.reached:  # an episode from the wrong pose says nothing about the policy: not begun
-            session.robot.hold()
-            return EpisodeResult(start, False, 0, "start_failed", moved.seconds,
-                                 message=f"start {start} not reached ({', '.join(moved.pending) or 'a joint'} did "
-                                 "not arrive): the robot holds and the episode did not begin")  # fmt: skip
-    recorder = episode_recorder(session, number)
-    result = session.loop.run_episode(
-        start, success=session.judge, max_steps=max_steps, recorder=recorder, should_stop=should_stop
-    )
+        refused = go_to_start_pose(session, start)
+        if refused is not None:
+            return refused
+    origin = session.robot.joints().as_dict() if session.retries else None  # where every attempt begins
+    result = attempt(session, start, number, 1, should_stop, max_steps)
+    tries = [result.summary()]
+    while result.end_reason in RETRY_ON and len(tries) <= session.retries and not should_stop():
+        if not back_to_start(session, origin):
+            print(f"robot-server: episode {number}: the robot did not get back to start {start}; no more tries",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            break
+        result = attempt(session, start, number, len(tries) + 1, should_stop, max_steps)
+        tries.append(result.summary())
+    result = judged(session, result, number, ask)
+    if len(tries) > 1:
+        tries[-1] = {**result.summary(), "tries": 1, "attempts": [result.end_reason]}
+        result.tries = tries
+    return result
+
+
+# Attempts that ended without the task done or succeeded, with the robot able to go on: worth another try.
+RETRY_ON = ("max_steps", "blocked", "rejected")
+
+
+def back_to_start(session: Session, origin: dict[str, float]) -> bool:
+    """Open the gripper (let go of a handle), then move every joint back to ``origin``; the scene stays as the
+    last attempt left it, as it would in a home. Whether the robot arrived."""
+    from hardware.stretch import GRIPPER_OPEN
+
+    timeout = session.loop.safety.move_timeout_s
+    session.robot.command({"gripper": GRIPPER_OPEN}, timeout=timeout)
+    moved = session.robot.command(dict(origin), timeout=max(timeout, RETURN_TIMEOUT_S))
+    if not moved.reached:
+        session.robot.hold()
+    return moved.reached
+
+
+RETURN_TIMEOUT_S = 15.0  # a move back across the whole travel, slower than one step's
+
+
+def go_to_start_pose(session: Session, start: int) -> EpisodeResult | None:
+    """Move to start ``start``; None when it arrived, else the episode that did not begin (not judged)."""
+    try:
+        moved = session.robot.start(start)
+    except RobotStopped as e:  # e.g. the run-stop is on: no episode, nothing logged, nobody asked
+        session.robot.hold()
+        return EpisodeResult(start, False, 0, "robot_stopped", 0.0, message=str(e))
+    if not moved.reached:  # an episode from the wrong pose says nothing about the policy: not begun
+        session.robot.hold()
+        return EpisodeResult(start, False, 0, "start_failed", moved.seconds,
+                             message=f"start {start} not reached ({', '.join(moved.pending) or 'a joint'} did "
+                             "not arrive): the robot holds and the episode did not begin")  # fmt: skip
+    return None
+
+
+def attempt(session: Session, start: int, number: int, try_number: int, should_stop: Callable[[], bool],
+            max_steps: int | None) -> EpisodeResult:  # fmt: skip
+    """One attempt from where the robot is, logged as ``episode_NNN`` (``_tryT`` after the first)."""
+    recorder = episode_recorder(session, number, try_number)
+    return session.loop.run_episode(start, success=session.judge, max_steps=max_steps, recorder=recorder,
+                                    should_stop=should_stop, end_on_success=not session.done)  # fmt: skip
+
+
+def judged(session: Session, result: EpisodeResult, number: int, ask: Callable[[str], str]) -> EpisodeResult:
+    """Success of the episode's last attempt: the sim's check (at its end when the policy's done ended it), or the
+    operator's answer; episodes that never gave the policy its chance are not judged."""
     if result.end_reason == "robot_stopped" or result.end_reason in NOT_THE_POLICYS:
         return result  # not judged: the operator has the robot or the phone to see to
     if session.judge is None:  # the real robot: the operator judges
-        result.success = ask(f"episode {number} (start {start}): success? [y/N] ").strip().lower().startswith("y")
-        result.end_reason = "success" if result.success else result.end_reason
+        question = f"episode {number} (start {result.start}): success? [y/N] "
+        result.success = ask(question).strip().lower().startswith("y")
+        result.end_reason = "success" if result.success and result.end_reason != "done" else result.end_reason
+    elif session.done:
+        result.success = bool(session.judge())
     return result
 
 
@@ -210,6 +286,7 @@ def summarize(task: str, robot: str, results: list[EpisodeResult], log_dir: Path
         "task": task, "robot": robot, "episodes": len(results), "successes": successes,
         "judged_episodes": len(judged), "success_rate": successes / len(judged) if judged else 0.0,
         "steps": [r.steps for r in results], "end_reasons": [r.end_reason for r in results],
+        "tries": [len(r.tries) or 1 for r in results],
         "median_compute_ms": round(sorted(compute)[len(compute) // 2], 2) if compute else None,
         "log_dir": str(log_dir) if log_dir else None, "policy": policy,
     }  # fmt: skip
