@@ -7,9 +7,9 @@ import numpy as np
 
 from stick_data import pose
 
+from ..fixture_parts import add_units, handle_geoms, neighbours, unit_tops
 from ..scene import MJCFParts, cabinet_shell, rgba, vec
 from .base import Segment, Task, facing_pose, jitter, offset
-from .units import add_units, handle_geoms, neighbours, unit_tops
 
 OPEN_SUCCESS = np.deg2rad(35.0)
 EXPERT_ANGLE = np.deg2rad(60.0)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from ..fixture_parts import add_units, handle_geoms, neighbours, unit_tops
 from ..scene import MJCFParts, cabinet_shell, rgba
 from .base import Segment, Task, facing_pose, jitter, offset
-from .units import add_units, handle_geoms, neighbours, unit_tops
 
 OPEN_SUCCESS = 0.10  # metres
 

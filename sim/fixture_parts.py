@@ -1,4 +1,5 @@
-"""Parts the fixtures of numbered homes share: bar handles of several shapes and the cabinet units beside a
+"""Parts the fixtures of numbered homes share (here, not in sim.tasks: every task's simulator fingerprint covers
+the modules outside sim.tasks): bar handles of several shapes and the cabinet units beside a
 fixture (a kitchen run: same height, depth and finish, a shut door with a handle each)."""
 
 from __future__ import annotations
