@@ -191,7 +191,7 @@ def labeler_comparison(paths: list[Path], train: list[Path], workdir: Path, ours
     both against the true openings (the recordings' metadata)."""
     import torch
 
-    from policy.bf16 import bf16_supported
+    from nets.bf16 import bf16_supported
     from stick_data.gripper.original import OriginalLabeler
 
     original = trained_original_labeler(train, workdir / "gripper_model_trained.pth")

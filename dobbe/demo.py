@@ -155,7 +155,7 @@ def encoder_overrides(opts: DemoOptions) -> tuple[list[str], str]:
     path = opts.encoder_weights or (DEFAULT_ENCODER if DEFAULT_ENCODER.is_file() else None)
     if path is None:
         return [], "small CNN from scratch (no pretrained encoder found at runs/hpr/hpr_encoder.pt)"
-    from policy.models.loading import read_checkpoint
+    from policy.loading import read_checkpoint
 
     keys = read_checkpoint(path)["model"].keys()
     arch = "resnet34" if any(k.endswith("layer3.5.conv1.weight") for k in keys) else "resnet18"

@@ -7,7 +7,7 @@ dicts only, so ``torch.load(path, weights_only=True)`` reads it. Written atomica
 (``stick_data.atomic.torch_save_atomic``): a killed run never leaves a torn ``last.pt``.
 
 ``hpr_encoder.pt``: the original HPR layout ``{"model": {"model.conv1.weight", ...}}`` (torchvision
-ResNet keys behind ``model.``, no ``fc``) that ``policy.models.loading.load_encoder_weights`` and the
+ResNet keys behind ``model.``, no ``fc``) that ``policy.loading.load_encoder_weights`` and the
 original Dobb-E code load, plus a small ``"info"`` dict (arch, steps, k-NN numbers).
 
     python -m hpr_pretrain.checkpoint runs/hpr/epoch_0010.pt hpr_epoch10.pt   # export any checkpoint

@@ -27,7 +27,7 @@ class DataConfig:
 
 @dataclass
 class ModelConfig:
-    """MoCo v3 on a torchvision-layout ResNet (``policy.models.resnet``)."""
+    """MoCo v3 on a torchvision-layout ResNet (``nets.resnet``)."""
 
     arch: str = "resnet34"
     mlp_hidden: int = 4096  # projector / predictor hidden width

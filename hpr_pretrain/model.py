@@ -1,4 +1,4 @@
-"""MoCo v3 (Chen, Xie, He 2021) around the torchvision-layout ResNet of ``policy.models.resnet``.
+"""MoCo v3 (Chen, Xie, He 2021) around the torchvision-layout ResNet of ``nets.resnet``.
 
 Online branch: backbone -> projector (2-layer MLP, BN + ReLU, last BN without affine) -> predictor
 (2-layer MLP, no last BN). Momentum branch: a copy of backbone + projector updated as an exponential
@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from policy.models.resnet import ResNetEncoder
+from nets.resnet import ResNetEncoder
 
 from . import dist
 from .config import ModelConfig

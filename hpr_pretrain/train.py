@@ -23,8 +23,8 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
+from policy.context import rng_state, set_rng_state
 from policy.preprocess import PreprocessConfig, preprocess_rgb
-from policy.train import rng_state, set_rng_state
 from stick_data.progress import progress_bar
 
 from . import checkpoint, data, dist, memory

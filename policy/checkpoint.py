@@ -3,7 +3,7 @@
 ``{"format", "version", "method", "model", "stats", "preprocess", "config", "axis_change",
 "gripper_threshold", "code_version", "epoch", "val_loss", "optimizer", "scheduler", "rng"}``;
 ``policy.load(path)`` is the only reader on the robot side. Written atomically. ``read`` also accepts an
-original Dobb-E policy file and returns it in this layout (``policy.models.loading.dobbe_payload``).
+original Dobb-E policy file and returns it in this layout (``policy.loading.dobbe_payload``).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def read(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> d
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as e:
         raise ValueError(f"{path}: not a readable policy checkpoint ({e})") from None
-    from .models.loading import dobbe_payload, is_dobbe_checkpoint
+    from .loading import dobbe_payload, is_dobbe_checkpoint
 
     if is_dobbe_checkpoint(payload):
         return dobbe_payload(payload, str(path))

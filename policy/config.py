@@ -13,7 +13,7 @@ from typing import Any
 
 from omegaconf import MISSING
 
-from .kinds import KINDS
+from .policies import KINDS
 from .preprocess import AugmentConfig
 
 SCHEMA = "finetune_schema"  # the name presets list first in their defaults

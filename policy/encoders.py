@@ -1,11 +1,27 @@
-"""A ~1.3 M-parameter CNN encoder for CPU budgets (about 20x fewer multiply-adds than ResNet34 at 128 px)."""
+"""The image encoders every policy kind builds by config name: the torchvision-layout ResNets and a small CPU CNN.
+
+Every encoder maps (B, 3, H, W) -> (B, out_dim) features and has ``out_dim``.
+"""
 
 from __future__ import annotations
 
 import torch
 from torch import nn
 
-__all__ = ["SmallCNN"]
+from nets.resnet import RESNET_LAYERS, ResNetEncoder
+
+__all__ = ["ENCODERS", "SmallCNN", "build_encoder"]
+
+ENCODERS = (*RESNET_LAYERS, "small_cnn")
+
+
+def build_encoder(name: str) -> nn.Module:
+    """The untrained encoder a ``model.encoder`` setting names; the ones here all give 512 features."""
+    if name in RESNET_LAYERS:
+        return ResNetEncoder(name)
+    if name == "small_cnn":
+        return SmallCNN()
+    raise ValueError(f"unknown encoder {name!r}; expected one of {ENCODERS}")
 
 
 def _conv_bn(cin: int, cout: int, stride: int = 1, kernel: int = 3) -> nn.Sequential:
@@ -17,7 +33,9 @@ def _conv_bn(cin: int, cout: int, stride: int = 1, kernel: int = 3) -> nn.Sequen
 
 
 class SmallCNN(nn.Module):
-    """Four stride-2 stages of 3x3 conv-BN-ReLU, a 1x1 projection to ``out_dim`` and a global average pool.
+    """A ~1.3 M-parameter encoder for CPU budgets (about 20x fewer multiply-adds than ResNet34 at 128 px).
+
+    Four stride-2 stages of 3x3 conv-BN-ReLU, a 1x1 projection to ``out_dim`` and a global average pool.
 
     Global pooling makes it resolution-agnostic (96-224 px); BatchNorm folds into the convolutions at export.
     """

@@ -18,8 +18,9 @@ from typing import Any
 import torch
 from torch import nn
 
-from .bc import BCPolicy
-from .resnet import RESNET_LAYERS, ResNetEncoder
+from nets.resnet import RESNET_LAYERS, ResNetEncoder
+
+from .policies.bc.modeling import BCPolicy
 
 __all__ = ["LoadReport", "dobbe_payload", "is_dobbe_checkpoint", "load_dobbe_policy", "load_encoder_weights",
            "read_checkpoint"]  # fmt: skip
@@ -221,7 +222,7 @@ def dobbe_payload(obj: Mapping[str, Any], source: str) -> dict:
     """An original Dobb-E checkpoint as a ``policy.checkpoint`` payload: BC, the original robot's preprocessing
     (``dobbe_original``: cubic squash to 256, centre crop 224), the portrait axis change its robot used, and
     its action statistics from the ``act_mean``/``act_std`` buffers."""
-    from ..preprocess import DOBBE_ORIGINAL, PreprocessConfig
+    from .preprocess import DOBBE_ORIGINAL, PreprocessConfig
 
     policy, arch = _dobbe_policy(obj, source, None)
     model_cfg = {"encoder": arch, "use_depth": policy.use_depth, "duplicate_features": policy.duplicate_features}

@@ -4,10 +4,12 @@ A kind owns everything that differs between kinds: its config dataclass (a Hydra
 ``method`` group, chosen with ``method=NAME``), the network it builds, how that network acts on a
 preprocessed observation, how it is fitted (``fit``: the loss and the loop it needs), what its checkpoint
 stores and whether it has an exportable graph for the ONNX backends. Training, evaluation, ``policy.load``
-and the robot server look a kind up here and call it; nothing else compares kind names.
+and the robot server look a kind up in ``policy.policies`` (this registry with every kind imported) and call
+it; nothing else compares kind names.
 
-A new kind is one module beside ``bc.py`` that defines a ``PolicyKind`` subclass decorated with
-``@register`` and is imported at the bottom of this file.
+A new kind is one folder ``policy/policies/NAME/`` beside ``bc/``: ``configuration.py`` (its Config dataclass),
+``modeling.py`` (its network) and ``kind.py`` (a ``PolicyKind`` subclass decorated with ``@register``), imported
+by ``policy/policies/__init__.py``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import torch
 from torch import nn
 
 if TYPE_CHECKING:
-    from ..train import TrainContext
+    from .context import TrainContext
 
 __all__ = ["KINDS", "PolicyKind", "get", "kind_for", "register"]
 
@@ -106,6 +108,3 @@ def kind_for(method: str | Mapping[str, Any] | None) -> PolicyKind:
     if unknown:
         raise ValueError(f"policy kind {cls.name!r} has no setting(s) {unknown}; it has {sorted(known)}")
     return cls(cls.Config(**dict(method)))
-
-
-from . import bc, vinn  # noqa: E402,F401  (registration)

@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from nets.bf16 import Bf16Graphs, bf16_supported
 from stick_data.contract import DEPTH_FEATURES
 
 from . import checkpoint
-from .bf16 import Bf16Graphs, bf16_supported
 from .data import ActionStats
-from .kinds import PolicyKind, kind_for
+from .policies import PolicyKind, kind_for
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
 
 BACKENDS = ("torch", "onnx", "onnx-int8", "torch-bf16", "auto")  # auto: the fastest that applies and is within bound
@@ -123,7 +123,7 @@ class OnnxModel:
 
 
 class Bf16Model:
-    """A kind's exported network run in bfloat16 by torch (``bf16.Bf16Graphs``). Called like the module it
+    """A kind's exported network run in bfloat16 by torch (``nets.bf16.Bf16Graphs``). Called like the module it
     replaces; returns float32 normalized actions. Its actions differ from fp32: ``policy-quantize --precision
     bf16`` measures by how much on a checkpoint's validation split. The robot's input shape (batch 1) is traced
     up front."""

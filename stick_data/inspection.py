@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -20,8 +20,10 @@ import numpy as np
 
 from . import pose
 from . import trajectory as layout
+from .measures import DEFAULT_FPS, side_record, trajectory_fps, valid_fraction
 from .progress import progress_bar
 from .r3d import FrameError, R3DError, R3DMetadata, R3DReader
+from .suspects import find_suspects
 from .video import VideoInfo, iter_video, probe_video
 
 QUAT_TOLERANCE = 1e-3  # |norm - 1| allowed for label quaternions (writers round differently)
@@ -29,7 +31,6 @@ IDENTITY_TOLERANCE = 1e-6  # frame 0 must be the identity pose up to this
 VIDEO_SIZE = (256, 256)
 MAX_CONFIDENCE = 2  # Record3D confidence: 0 low, 1, 2 high
 REQUIRED_FILES = (layout.VIDEO, layout.DEPTH, layout.LABELS, layout.COMPLETED)
-DEFAULT_FPS = 30.0  # the Stick records at 30 fps
 
 
 def _describe(e: BaseException) -> str:
@@ -43,24 +44,6 @@ def _frames_note(bad: np.ndarray) -> str:
     return f"{len(idx)} frame(s), first {idx[0]}"
 
 
-def _record(read: Callable[[], object]) -> dict:
-    """A JSON side file as a dict; other writers' files may hold anything, or be damaged."""
-    try:
-        record = read()
-    except (OSError, ValueError):
-        return {}
-    return record if isinstance(record, dict) else {}
-
-
-def trajectory_fps(t: layout.Trajectory, fallback: float = DEFAULT_FPS) -> float:
-    """Source frame rate: the metadata copy, else the conversion record, else ``fallback``."""
-    for record in (_record(t.metadata), _record(t.conversion_info)):
-        fps = record.get("fps")
-        if isinstance(fps, (int, float)) and not isinstance(fps, bool) and fps > 0:
-            return float(fps)
-    return fallback
-
-
 # ---------------------------------------------------------------- depth validity
 
 
@@ -71,11 +54,6 @@ class DepthValidity:
     overall: float
     worst: float
     worst_frame: int
-
-
-def valid_fraction(depth: np.ndarray) -> np.ndarray:
-    """Per-frame fraction of finite, positive pixels of ``(..., rows, cols)`` depth."""
-    return np.mean(np.isfinite(depth) & (depth > 0), axis=(-2, -1))
 
 
 def summarize_validity(fractions: Iterable[float]) -> DepthValidity:
@@ -162,7 +140,7 @@ def inspect_trajectory(folder: Path) -> Inspection:
     if problems:
         raise ValueError(f"{folder}: {problems[0]}")
     video = probe_video(t.video_path())
-    info = _record(t.conversion_info)
+    info = side_record(t.conversion_info)
     raw = t.metadata()
     if raw is not None:
         source = _source_sizes(R3DMetadata.from_json(raw, folder / layout.METADATA))
@@ -367,7 +345,7 @@ def check_trajectory(t: layout.Trajectory, quick: bool = False) -> TrajectoryChe
     if (folder / layout.LABELS).is_file():
         counts["labels"], found = check_labels(folder / layout.LABELS)
         problems += found
-    recorded = _record(t.conversion_info).get("frames")
+    recorded = side_record(t.conversion_info).get("frames")
     if isinstance(recorded, int) and not isinstance(recorded, bool):
         counts[layout.COMPLETED] = recorded
     problems += check_frame_counts(counts)
@@ -399,8 +377,6 @@ def check_dataset(root: str | Path, quick: bool = False, progress: bool = True, 
     bar = progress_bar(found, unit="traj", desc="check", disable=not progress, file=sys.stderr)
     checks = [check_trajectory(t, quick) for t in bar]
     if suspects:
-        from .suspects import find_suspects  # it measures with this module's helpers
-
         good = [layout.Trajectory(c.folder) for c in checks if c.good]
         reasons = find_suspects(good, Path(root), quick=quick, progress=progress)
         for c in checks:

@@ -20,7 +20,7 @@ import numpy as np
 from . import pose
 from . import trajectory as layout
 from .contract import ACTION_AXES as AXES
-from .inspection import trajectory_fps
+from .measures import trajectory_fps
 from .progress import progress_bar
 
 # Normalisation statistics of the original Dobb-E for the six pose axes (formats.md section 3);

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import pose
 from . import trajectory as layout
-from .inspection import trajectory_fps, valid_fraction
+from .measures import trajectory_fps, valid_fraction
 from .progress import progress_bar
 from .video import VideoSettings, iter_video
 

@@ -19,7 +19,7 @@ import numpy as np
 from . import pose
 from . import trajectory as layout
 from .contract import ACTION_AXES, ACTION_UNITS
-from .inspection import trajectory_fps
+from .measures import trajectory_fps
 from .video import read_video
 
 SHEET_COLUMNS = 6

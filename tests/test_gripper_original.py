@@ -14,7 +14,7 @@ from conftest import make, options
 from original_dobbe import gripper_opening, write_gripper_model
 from PIL import Image
 
-from policy.bf16 import bf16_supported
+from nets.bf16 import bf16_supported
 from stick_data import cli, convert
 from stick_data.gripper import GripperLabeler, load_labeler
 from stick_data.gripper.original import OriginalLabeler, pil_resize
@@ -123,10 +123,10 @@ def test_bf16_pads_a_short_batch_without_changing_the_openings(original_model):
 
 
 def test_bf16_is_refused_where_the_cpu_would_emulate_it(original_model, monkeypatch):
-    import policy.bf16
+    import nets.bf16
 
     path, _ = original_model
-    monkeypatch.setattr(policy.bf16, "bf16_supported", lambda: False)
+    monkeypatch.setattr(nets.bf16, "bf16_supported", lambda: False)
     with pytest.raises(ValueError, match=r"gripper_model\.pth: .*bf16 needs a CPU with native bf16.*use fp32") as e:
         load_labeler(path, precision="bf16")
     assert str(e.value).count("gripper_model.pth") == 1

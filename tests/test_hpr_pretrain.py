@@ -24,8 +24,8 @@ from hpr_pretrain.knn import knn_accuracy
 from hpr_pretrain.model import MoCoV3, momentum_at
 from hpr_pretrain.optim import LARS, lr_at, peak_lr
 from hpr_pretrain.train import Pretrainer
-from policy.models.loading import load_encoder_weights
-from policy.models.resnet import ResNetEncoder
+from nets.resnet import ResNetEncoder
+from policy.loading import load_encoder_weights
 from stick_data import convert
 
 FRAMES = 16

@@ -1,4 +1,5 @@
-"""policy.models: torchvision key layout, encoder shapes, the Dobb-E head layout, weight loading, VINN."""
+"""The networks: ``nets.resnet``'s torchvision key layout, ``policy.encoders``' shapes, the Dobb-E head layout
+(``policy.policies.bc``), weight loading (``policy.loading``), VINN (``policy.policies.vinn``)."""
 
 from __future__ import annotations
 
@@ -9,17 +10,11 @@ import pytest
 import torch
 from torch import nn
 
-from policy.models import (
-    VINN,
-    BCPolicy,
-    LoadReport,
-    ResNetEncoder,
-    SmallCNN,
-    build_encoder,
-    load_encoder_weights,
-    resnet18,
-    resnet34,
-)
+from nets.resnet import ResNetEncoder, resnet18, resnet34
+from policy.encoders import SmallCNN, build_encoder
+from policy.loading import LoadReport, load_encoder_weights
+from policy.policies.bc import BCPolicy
+from policy.policies.vinn import VINN
 
 # torchvision.models.resnet18().state_dict() keys, in order.
 TORCHVISION_RESNET18_KEYS = [

@@ -12,7 +12,7 @@ from original_dobbe import policy_action, write_policy_checkpoint
 
 import policy
 from policy import checkpoint
-from policy.models import load_dobbe_policy
+from policy.loading import load_dobbe_policy
 from policy.preprocess import DOBBE_ORIGINAL, PreprocessConfig, model_frames
 
 TOLERANCE = 1e-5

@@ -1,5 +1,6 @@
 """The registry of policy kinds: names map to classes that own their config, network, act and fitting; the
-training config's ``method`` group is the registry; nothing outside ``policy/kinds`` compares kind names."""
+training config's ``method`` group is the registry; nothing outside ``policy/policies`` and ``policy/registry.py``
+compares kind names."""
 
 from __future__ import annotations
 
@@ -10,8 +11,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from policy import kinds
-from policy.kinds import KINDS, PolicyKind, kind_for, register
+from policy import registry
+from policy.policies import KINDS, PolicyKind, kind_for, register
 from policy.runtime import build_model
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,7 +37,7 @@ def test_unknown_kinds_and_settings_are_refused_by_name():
 
 
 def test_a_new_kind_is_one_class_and_its_registration(monkeypatch):
-    monkeypatch.setattr(kinds, "KINDS", dict(KINDS))
+    monkeypatch.setattr(registry, "KINDS", dict(KINDS))
 
     @dataclass
     class MeanConfig:
@@ -48,7 +49,7 @@ def test_a_new_kind_is_one_class_and_its_registration(monkeypatch):
         Config = MeanConfig
 
         def build(self, model_cfg):
-            from policy.models.bc import ActionNormalized
+            from policy.normalize import ActionNormalized
 
             return ActionNormalized()
 
@@ -69,7 +70,7 @@ def test_no_policy_kind_string_comparisons_outside_the_registry():
     found = []
     for folder in ("policy", "robot_server", "dobbe", "sim", "hpr_pretrain", "stick_data", "bench"):
         for path in (ROOT / folder).rglob("*.py"):
-            if path.is_relative_to(ROOT / "policy" / "kinds"):
+            if path.is_relative_to(ROOT / "policy" / "policies") or path == ROOT / "policy" / "registry.py":
                 continue
             for n, line in enumerate(path.read_text().splitlines(), 1):
                 if compare.search(line):

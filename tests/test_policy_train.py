@@ -14,8 +14,8 @@ import pytest
 import torch
 
 import policy
+from nets.bf16 import bf16_supported
 from policy import checkpoint, train
-from policy.bf16 import bf16_supported
 from sim.cli import RecordJob, record
 from stick_data.convert import ConvertOptions, convert_batch
 

@@ -3,7 +3,7 @@
 # policy/config.py (the paper's recipe); this preset lists only what differs.
 defaults:
   - finetune_schema
-  - method: bc        # bc | vinn (policy/kinds/); method.k=3 sets a kind's own option
+  - method: bc        # bc | vinn (policy/policies/); method.k=3 sets a kind's own option
   - _self_
 
 model:

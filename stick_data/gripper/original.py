@@ -12,7 +12,7 @@ converter's decoding threads; inference runs batched.
 
 Two precisions. ``fp32`` gives the original's openings (within 1e-5 of its network in torch): ONNX Runtime when
 it is installed (2x eager torch on 2 threads, its idle threads not spin-waiting so the decoders keep their
-cores), torch otherwise. ``bf16`` runs the network in bfloat16 (``policy.bf16``; 2-3x faster than fp32 on a CPU
+cores), torch otherwise. ``bf16`` runs the network in bfloat16 (``nets.bf16``; 2-3x faster than fp32 on a CPU
 with AMX or AVX512-BF16, refused elsewhere, where it is emulated and slower): its openings differ from fp32's by
 up to ``BF16_OPENING_BOUND`` (``stick_data.precision``).
 """
@@ -76,7 +76,7 @@ class OriginalGripperNet(nn.Module):
 
     def __init__(self) -> None:
         super().__init__()
-        from policy.models.resnet import resnet18  # the torchvision-layout ResNet, shared with the policy
+        from nets.resnet import resnet18  # the torchvision-layout ResNet, shared with the policy
 
         self.resnet18 = resnet18()
         self.resnet18.fc = nn.Identity()
@@ -127,7 +127,7 @@ class _OnnxRunner:
 def _bf16_runner(net: nn.Module, threads: int, size: int):
     """The network in bfloat16 on batches of exactly ``size``, traced at load: a shorter batch (a recording's
     last) is padded, which costs less than tracing a graph for each length met."""
-    from policy.bf16 import Bf16Graphs, bf16_supported
+    from nets.bf16 import Bf16Graphs, bf16_supported
 
     if not bf16_supported():
         raise ValueError("gripper labeler precision bf16 needs a CPU with native bf16 (AMX or AVX512-BF16), which this "

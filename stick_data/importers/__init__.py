@@ -12,53 +12,12 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .. import trajectory as layout
 from ..progress import progress_bar
-from .writer import ImportFailure, TrajectoryData, write_trajectory
-
-
-class Skipped(Exception):
-    """A unit that is fine but should not be imported (e.g. a demo its recorder marked failed)."""
-
-
-@dataclass(frozen=True)
-class ImportOptions:
-    out: Path
-    task: str | None = None  # folder names for sources that do not lay them out themselves
-    home: str | None = None
-    env: str | None = None
-    val: bool = False
-    overwrite: bool = False
-    include_failures: bool = False  # stretch_ai: also demos whose success.txt says Failure
-    axis_change: str | None = None  # dobbe: the P of folders that do not record it
-
-    def key(self, name: str, where: Path) -> layout.TrajectoryKey:
-        missing = [flag for flag, v in (("--task", self.task), ("--home", self.home), ("--env", self.env)) if not v]
-        if missing:
-            raise ImportFailure(
-                f"{where}: not at <Task>/<Home>/<Env>/<name> under the source; give {', '.join(missing)}"
-            )
-        return layout.TrajectoryKey(self.task, self.home, self.env, name, self.val)
-
-
-@dataclass(frozen=True)
-class Importer:
-    find: Callable[[Path], list]  # units of work under a source folder
-    describe: Callable[[object], str]  # how a unit is named in messages
-    load: Callable[[object, Path, ImportOptions], TrajectoryData]
-    detect: Callable[[Path], bool]
-
-
-IMPORTERS: dict[str, Importer] = {}
-
-
-def register_importer(name: str, importer: Importer) -> None:
-    IMPORTERS[name] = importer
-
+from .base import IMPORTERS, Importer, ImportOptions, Skipped
+from .writer import ImportFailure, write_trajectory
 
 DETECTION_ORDER = ("lerobot", "stretch_ai", "dobbe")  # most specific first: a dobbe folder is the loosest match
 
@@ -68,20 +27,6 @@ def detect_layout(src: Path) -> str | None:
         if IMPORTERS[name].detect(src):
             return name
     return None
-
-
-def key_from_path(folder: Path, src: Path, options: ImportOptions) -> layout.TrajectoryKey:
-    """Task/Home/Env/name from a source laid out like ours (4 levels under ``src``), else the options."""
-    try:
-        parts = folder.relative_to(src).parts
-    except ValueError:
-        parts = ()
-    if len(parts) == 4 and not any(p.startswith(".") for p in parts):
-        task, home, env, name = parts
-        val = env.endswith(layout.VAL_SUFFIX)
-        return layout.TrajectoryKey(options.task or task, options.home or home,
-                                    env[: -len(layout.VAL_SUFFIX)] if val else env, name, val or options.val)  # fmt: skip
-    return options.key(folder.name, folder)
 
 
 @dataclass

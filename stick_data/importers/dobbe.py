@@ -19,7 +19,7 @@ from .. import pose
 from .. import trajectory as layout
 from ..inspection import check_planes, check_video
 from ..r3d import R3DError, R3DMetadata
-from . import Importer, ImportOptions, key_from_path, register_importer
+from .base import Importer, ImportOptions, key_from_path, register_importer
 from .writer import ImportFailure, TrajectoryData, validate
 
 EXPORTED_MARKER = "rgb_rel_videos_exported.txt"

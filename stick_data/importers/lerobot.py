@@ -13,7 +13,7 @@ import numpy as np
 from .. import lerobot, pose
 from .. import trajectory as layout
 from ..export_lerobot import DEPTH, GRIPPER, STATE, STATE_NAMES, WRIST, task_folder
-from . import Importer, ImportOptions, register_importer
+from .base import Importer, ImportOptions, register_importer
 from .writer import ImportFailure, TrajectoryData, to_depth_shape, to_model_frames, validate
 
 

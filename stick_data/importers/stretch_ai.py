@@ -25,7 +25,7 @@ import numpy as np
 from .. import pose
 from .. import trajectory as layout
 from ..video import probe_video, read_video
-from . import Importer, ImportOptions, Skipped, key_from_path, register_importer
+from .base import Importer, ImportOptions, Skipped, key_from_path, register_importer
 from .writer import ImportFailure, TrajectoryData, to_depth_shape, to_model_frames, validate
 
 VIDEO = "gripper_compressed_video_h264.mp4"

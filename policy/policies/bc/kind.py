@@ -4,22 +4,18 @@ normalized actions."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
 
-from ..models import BCPolicy, build_encoder
-from . import PolicyKind, register
+from ...encoders import build_encoder
+from ...registry import PolicyKind, register
+from .configuration import BCConfig
+from .modeling import BCPolicy
 
 if TYPE_CHECKING:
-    from ..train import TrainContext
-
-
-@dataclass
-class BCConfig:
-    name: str = "bc"
+    from ...context import TrainContext
 
 
 @register

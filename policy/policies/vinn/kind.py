@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -12,17 +11,13 @@ from torch import nn
 
 from stick_data.progress import progress_bar
 
-from ..models import VINN, build_encoder
-from . import PolicyKind, register
+from ...encoders import build_encoder
+from ...registry import PolicyKind, register
+from .configuration import VINNConfig
+from .modeling import VINN
 
 if TYPE_CHECKING:
-    from ..train import TrainContext
-
-
-@dataclass
-class VINNConfig:
-    name: str = "vinn"
-    k: int = 5  # neighbours averaged, softmax(-distance)-weighted
+    from ...context import TrainContext
 
 
 @register

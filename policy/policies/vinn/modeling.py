@@ -10,7 +10,7 @@ from torch import nn
 
 from stick_data.contract import ACTION_DIM
 
-from .bc import ActionNormalized
+from ...normalize import ActionNormalized
 
 __all__ = ["VINN"]
 
