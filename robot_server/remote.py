@@ -251,22 +251,37 @@ def _is_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
+def _is_probability(value: object) -> bool:
+    return _is_number(value) and 0.0 <= value <= 1.0
+
+
 def policy_info(info: object) -> dict:
-    """The policy description the robot reads every action with, validated as opaque values."""
-    if not isinstance(info, dict) or set(info) != {"axis_change", "gripper_threshold"}:
-        raise ProtocolError(f"policy info must have exactly axis_change and gripper_threshold, got {info!r}")
+    """The policy description the robot reads every action with, validated as opaque values: its axis change and
+    gripper threshold, and the done threshold of a policy with a done head."""
+    required, optional = {"axis_change", "gripper_threshold"}, {"done_threshold"}
+    if not isinstance(info, dict) or not required <= set(info) <= required | optional:
+        raise ProtocolError(f"policy info must have axis_change and gripper_threshold (and maybe done_threshold), "
+                            f"got {info!r}")  # fmt: skip
     axis_change, threshold = info["axis_change"], info["gripper_threshold"]
     if not isinstance(axis_change, str) or not POLICY_NAME.fullmatch(axis_change):
         raise ProtocolError(f"policy info: axis_change must be a short name, got {axis_change!r}")
     if not _is_number(threshold) or not math.isfinite(threshold):
         raise ProtocolError(f"policy info: gripper_threshold must be a finite number, got {threshold!r}")
-    return {"axis_change": axis_change, "gripper_threshold": float(threshold)}
+    checked = {"axis_change": axis_change, "gripper_threshold": float(threshold)}
+    if "done_threshold" in info:
+        if not _is_probability(info["done_threshold"]):
+            raise ProtocolError(f"policy info: done_threshold must be in [0, 1], got {info['done_threshold']!r}")
+        checked["done_threshold"] = float(info["done_threshold"])
+    return checked
 
 
 def describe(policy: object) -> dict:
     """What a server announces about ``policy`` (a ``policy.load(...)`` result)."""
-    return policy_info({"axis_change": getattr(policy, "axis_change", None),
-                        "gripper_threshold": getattr(policy, "gripper_threshold", None)})  # fmt: skip
+    info = {"axis_change": getattr(policy, "axis_change", None),
+            "gripper_threshold": getattr(policy, "gripper_threshold", None)}  # fmt: skip
+    if getattr(policy, "done_threshold", None) is not None:
+        info["done_threshold"] = policy.done_threshold
+    return policy_info(info)
 
 
 def server_handshake(conn: socket.socket, token: str, info: dict, deadline: float) -> SessionKeys:
@@ -376,6 +391,7 @@ class PolicyServer:
     def _serve(self, conn: socket.socket) -> None:
         deadline = time.monotonic() + self.handshake_timeout_s
         keys = server_handshake(conn, self.token, describe(self.policy), deadline)
+        self._reset_policy()  # a new session is a new robot run: no memory of the last one's frames
         expected = 1
         while not self._stop.is_set():
             deadline = time.monotonic() + self.idle_timeout_s
@@ -385,9 +401,13 @@ class PolicyServer:
             expected += 1
             if header["type"] == "bye":
                 return
-            if header["type"] != "act":
+            if header["type"] == "reset":
+                self._reset_policy()
+                reply = {"type": "reset", "seq": header["seq"]}
+            elif header["type"] == "act":
+                reply = self._answer(header["seq"], arrays)
+            else:
                 raise ProtocolError(f"unknown request type {header['type']!r}")
-            reply = self._answer(header["seq"], arrays)
             send_message(conn, reply, key=keys.s2c, deadline=time.monotonic() + self.idle_timeout_s)
 
     def _answer(self, seq: int, arrays: dict[str, np.ndarray]) -> dict:
@@ -400,7 +420,16 @@ class PolicyServer:
         except Exception as e:  # a bad observation must not take the server down
             return {"type": "error", "seq": seq, "error": f"policy failed: {e}"}
         self.served += 1
-        return {"type": "action", "seq": seq, "action": action.tolist()}
+        reply = {"type": "action", "seq": seq, "action": action.tolist()}
+        progress = getattr(self.policy, "progress", None)
+        if progress is not None:
+            reply["progress"] = float(progress)
+        return reply
+
+    def _reset_policy(self) -> None:
+        reset = getattr(self.policy, "reset", None)
+        if reset is not None:
+            reset()
 
     def close(self) -> None:
         self._stop.set()
@@ -439,7 +468,9 @@ class RemotePolicy:
         self._keys: SessionKeys | None = None
         self._seq = 0
         self._info: dict | None = None  # the policy description of the first session; every later one must match
+        self.progress: float | None = None  # the server's done probability for the last action
         self.axis_change, self.gripper_threshold = self._connect()
+        self.done_threshold = self._info.get("done_threshold")  # None: the policy has no done head
 
     @property
     def _where(self) -> str:
@@ -468,6 +499,23 @@ class RemotePolicy:
             raise ProtocolError(f"the server now describes a different policy ({info}, this robot started with "
                                 f"{self._info}); refused, because every action would be read the wrong way: "
                                 f"restart robot-server to use the new policy")  # fmt: skip
+
+    def reset(self) -> None:
+        """Ask the server to forget the last episode's frames. Without an answer the session is dropped: the next
+        ``act`` opens a new one, and the server resets its policy for every new session."""
+        self.progress = None
+        if self._sock is None:
+            return
+        self._seq += 1
+        deadline = time.monotonic() + self.timeout_s
+        try:
+            send_message(self._sock, {"type": "reset", "seq": self._seq}, key=self._keys.c2s, deadline=deadline)
+            reply, _ = recv_message(self._sock, key=self._keys.s2c, max_bytes=MAX_HEADER_BYTES, deadline=deadline)
+        except (OSError, ProtocolError):  # TimeoutError among them
+            self._drop()
+            return
+        if reply.get("type") != "reset" or not _is_seq(reply.get("seq"), self._seq):
+            self._drop()
 
     def act(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
         if self._sock is None:
@@ -500,6 +548,10 @@ class RemotePolicy:
         action = reply.get("action")
         if not isinstance(action, list) or len(action) != ACTION_DIM or not all(map(_is_number, action)):
             raise PolicyUnavailable(f"malformed action {action!r}")
+        progress = reply.get("progress")
+        if progress is not None and not _is_probability(progress):
+            raise PolicyUnavailable(f"malformed done probability {progress!r}")
+        self.progress = None if progress is None else float(progress)
         return np.asarray(action, dtype=np.float64)  # still checked by the safety layer (finite, size)
 
     def _drop(self) -> None:

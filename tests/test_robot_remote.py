@@ -53,6 +53,45 @@ def test_actions_round_trip_and_the_policy_description_comes_along(server):
     client.close()
 
 
+class RememberingPolicy(EchoPolicy):
+    """A policy with a memory and a done head: progress counts the steps since its last reset."""
+
+    done_threshold = 0.75
+
+    def __init__(self):
+        super().__init__()
+        self.resets, self.steps, self.progress = 0, 0, None
+
+    def reset(self):
+        self.resets, self.steps = self.resets + 1, 0
+
+    def act(self, rgb, depth=None):
+        self.steps += 1
+        self.progress = min(1.0, 0.25 * self.steps)
+        return super().act(rgb, depth)
+
+
+def test_a_remembering_policy_is_reset_and_its_done_head_comes_across():
+    policy = RememberingPolicy()
+    server = remote.PolicyServer(policy, TOKEN).start()
+    try:
+        client = remote.RemotePolicy(*server.address, TOKEN, timeout_s=2.0)
+        assert client.done_threshold == 0.75 and policy.resets == 1  # a new session starts from nothing
+        client.act(RGB, DEPTH)
+        client.act(RGB, DEPTH)
+        assert client.progress == 0.5
+        client.reset()
+        assert policy.resets == 2 and client.progress is None
+        client.act(RGB, DEPTH)
+        assert client.progress == 0.25  # counted from the reset
+        client.close()
+    finally:
+        server.close()
+    assert "done_threshold" not in remote.describe(EchoPolicy())
+    with pytest.raises(remote.ProtocolError, match="done_threshold"):
+        remote.policy_info({"axis_change": "landscape", "gripper_threshold": 0.5, "done_threshold": 2.0})
+
+
 def test_a_token_is_required_and_must_be_long():
     with pytest.raises(ValueError, match="token"):
         remote.PolicyServer(EchoPolicy(), "short")
