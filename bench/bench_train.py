@@ -22,8 +22,9 @@ import torch
 from bench_loader import make_dataset
 from torch.utils.data import DataLoader
 
+from policy.augment import AugmentConfig, TrainAugment
 from policy.data import DataConfig, StickDataset, discover
-from policy.preprocess import AugmentConfig, PreprocessConfig, TrainAugment
+from policy.preprocess import PreprocessConfig
 from policy.runtime import build_model
 from policy.train import _forward, _inputs
 

@@ -55,6 +55,7 @@ BENCHMARKS = {  # name -> (module, needs a work folder)
     "pretrain": ("bench_pretrain", True),
     "train": ("bench_train", True),
     "infer": ("bench_infer", False),
+    "chunk_step": ("bench_chunk_step", False),
 }
 
 

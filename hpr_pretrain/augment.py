@@ -16,7 +16,8 @@ import kornia.augmentation as K
 import torch
 from torch import nn
 
-from policy.preprocess import IMAGENET_MEAN, IMAGENET_STD, PreprocessConfig, blur_kernel, normalize_channels
+from policy.augment import blur_kernel
+from policy.preprocess import IMAGENET_MEAN, IMAGENET_STD, PreprocessConfig, normalize_channels
 
 from .config import AugmentConfig
 

@@ -13,8 +13,8 @@ from typing import Any
 
 from omegaconf import MISSING
 
+from .augment import AugmentConfig
 from .policies import KINDS
-from .preprocess import AugmentConfig
 
 SCHEMA = "finetune_schema"  # the name presets list first in their defaults
 

@@ -25,8 +25,9 @@ from stick_data.contract import ACTION_DIM
 from stick_data.progress import progress_bar
 
 from . import checkpoint, provenance
+from .augment import AugmentConfig, TrainAugment
 from .data import ActionStats, StickDataset
-from .preprocess import AugmentConfig, PreprocessConfig, TrainAugment, preprocess_depth, preprocess_rgb
+from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
 
 CODE_VERSION = "0.1.0"
 
@@ -45,7 +46,7 @@ class Descended(Fitted, Protocol):
     """A kind trained by gradient descent: ``descend`` minimises its ``loss``."""
 
     def loss(self, model: nn.Module, image: torch.Tensor, depth16: torch.Tensor | None,
-             target: torch.Tensor) -> torch.Tensor: ...  # fmt: skip
+             batch: dict) -> torch.Tensor: ...  # fmt: skip
 
 
 def _schedule(optimizer, warmup_steps: int, total_steps: int):
@@ -98,9 +99,22 @@ class TrainContext:
             yield {k: v.to(self.device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
 
     def inputs(self, batch: dict, augment: TrainAugment | None):
-        image = augment(batch["rgb"]) if augment is not None else preprocess_rgb(batch["rgb"], self.pre)
-        depth = preprocess_depth(batch["depth"]) if self.pre.use_depth else None
-        return image, depth
+        """The network's inputs for a batch: ``(B, 3, S, S)`` images and ``(B, 16)`` depth features, or with one
+        more leading dimension for samples that hold a history of frames (``(B, H, ...)``)."""
+        rgb = batch["rgb"]
+        history = rgb.shape[:2] if rgb.ndim == 5 else None
+        if augment is not None:
+            image = augment(rgb)
+        else:
+            image = preprocess_rgb(rgb.flatten(0, 1) if history else rgb, self.pre)
+            image = image.view(*history, *image.shape[1:]) if history else image
+        if not self.pre.use_depth:
+            return image, None
+        depth = batch["depth"]
+        if augment is not None and augment.aug.uses_depth_ops:
+            depth = augment.depth(depth)
+        depth16 = preprocess_depth(depth.flatten(0, 1) if history else depth)
+        return image, depth16.view(*history, -1) if history else depth16
 
     def save(self, name: str, **extra) -> Path:
         """``out/name``: the shared fields, the kind's own payload and ``extra`` (epoch, optimizer, ...)."""
@@ -114,6 +128,7 @@ class TrainContext:
             "gripper_threshold": float(self.cfg["gripper_threshold"]),
             "code_version": CODE_VERSION,
             "provenance": provenance.of_dataset(self.cfg["data"]["root"]),  # e.g. the simulated scene of the demos
+            "augmentation": AugmentConfig.from_dict(self.cfg.get("augment")).another_day(),
             **extra,
         })  # fmt: skip
 
@@ -141,8 +156,7 @@ class TrainContext:
         cfg, tcfg, model, device = self.cfg, self.cfg["train"], self.model, self.device
         bs = int(tcfg["batch_size"])
         val_loader = self.loader(self.val_ds, shuffle=False) if self.val_ds is not None and len(self.val_ds) else None
-        settings = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.get("augment", {}).items()}
-        augment = TrainAugment(self.pre, AugmentConfig(**settings)).to(device)
+        augment = TrainAugment(self.pre, AugmentConfig.from_dict(cfg.get("augment"))).to(device)
         train_loader = self.loader(self.train_ds, shuffle=True, drop_last=len(self.train_ds) > bs)
         epochs = int(tcfg["epochs"])
         optimizer = torch.optim.Adam(model.parameters(), lr=float(tcfg["lr"]), weight_decay=float(tcfg["weight_decay"]))
@@ -177,7 +191,7 @@ class TrainContext:
             for batch in bar:
                 image, depth = self.inputs(batch, augment)
                 with torch.autocast(device.type, dtype=autocast_dtype, enabled=use_amp or cpu_bf16):
-                    loss = kind.loss(model, image, depth, batch["action"])
+                    loss = kind.loss(model, image, depth, batch)
                 optimizer.zero_grad(set_to_none=True)
                 scaler.scale(loss).backward()
                 scaler.step(optimizer)

@@ -18,9 +18,9 @@ squash the camera frame to 256x256 with OpenCV's ``INTER_CUBIC``, then (its torc
 ImageNet normalization. Original checkpoints select it automatically (``policy.load``).
 
 The original Dobb-E trained on the full 256 frame resized to 224 and ran the robot on that centre
-crop: two different views. Ours uses the full frame for both, and ``TrainAugment`` crops around the
-full frame (scale near 1) of the same step-2 image, so with its randomness switched off it *is*
-the eval view (tested).
+crop: two different views. Ours uses the full frame for both, and ``policy.augment.TrainAugment`` crops
+around the full frame (scale near 1) of the same step-2 image, so with its randomness switched off it
+*is* the eval view (tested).
 
 Depth follows formats.md section 4 exactly (NaN/inf/negative -> 0, 4x4 average pool to 48x64,
 4x4 grid of 12x16 patches, median of each). The median is torch's (the lower of the two middle
@@ -33,7 +33,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import cv2
-import kornia.augmentation as K
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -175,67 +174,3 @@ def preprocess_depth(depth: ArrayLike) -> torch.Tensor:
     ph, pw = h // DEPTH_GRID, w // DEPTH_GRID
     patches = d.reshape(b, DEPTH_GRID, ph, DEPTH_GRID, pw).permute(0, 1, 3, 2, 4).reshape(b, DEPTH_FEATURES, ph * pw)
     return patches.median(dim=-1).values
-
-
-# ---------------------------------------------------------------- training augmentation
-
-
-@dataclass
-class AugmentConfig:
-    """Per-sample training augmentation; the paper's jitter 0.4, grayscale 0.15, blur 0.15; no flip
-    (actions are not mirror-symmetric). Crop scale/ratio stay near the full frame so the mean view
-    is the eval view. Hue jitter costs about half the augmentation time on CPU (batch 32 at 96 px:
-    58 vs 33 ms; at 224 px: 276 vs 141 ms): ``hue=0`` where that matters."""
-
-    crop_scale: tuple[float, float] = (0.8, 1.0)
-    crop_ratio: tuple[float, float] = (0.9, 1.1)
-    jitter: float = 0.4  # brightness, contrast, saturation
-    hue: float = 0.1
-    jitter_p: float = 0.8
-    grayscale_p: float = 0.15
-    blur_p: float = 0.15
-    blur_sigma: tuple[float, float] = (0.1, 2.0)  # at 224 px; scaled with image_size
-
-
-def blur_kernel(image_size: int) -> int:
-    """About a tenth of the image, odd (SimCLR's rule: 23 at 224)."""
-    return max(3, (image_size // 10) | 1)
-
-
-class TrainAugment(torch.nn.Module):
-    """uint8 ``(B, H, W, 3)`` dataset batch -> augmented, normalized float32 ``(B, 3, S, S)``.
-
-    Each sample draws its own crop, jitter, grayscale and blur (kornia, ``same_on_batch=False``).
-    Randomness: kornia draws from torch's global RNG, so ``torch.manual_seed`` makes a run
-    reproducible. With ``seed`` given, the module keeps its own ``torch.Generator`` instead: each
-    call runs kornia under ``torch.random.fork_rng`` seeded from that generator, so the augmentation
-    stream is reproducible and the global RNG is left untouched.
-    """
-
-    def __init__(self, cfg: PreprocessConfig = PreprocessConfig(), aug: AugmentConfig | None = None,
-                 seed: int | None = None):  # fmt: skip
-        super().__init__()
-        aug = aug if aug is not None else AugmentConfig()
-        self.cfg = cfg
-        s = cfg.image_size
-        sigma = tuple(v * s / 224 for v in aug.blur_sigma)
-        self.augment = torch.nn.Sequential(
-            K.RandomResizedCrop((s, s), scale=aug.crop_scale, ratio=aug.crop_ratio),
-            K.ColorJitter(aug.jitter, aug.jitter, aug.jitter, aug.hue, p=aug.jitter_p),
-            K.RandomGrayscale(p=aug.grayscale_p),
-            K.RandomGaussianBlur(blur_kernel(s), sigma, p=aug.blur_p),
-        )
-        self.generator = None if seed is None else torch.Generator().manual_seed(seed)
-
-    def forward(self, rgb: ArrayLike) -> torch.Tensor:
-        size = self.cfg.image_size
-        if tuple(rgb.shape[-3:-1]) not in {(MODEL_FRAME_SIZE, MODEL_FRAME_SIZE), (size, size)}:
-            raise ValueError(f"dataset frames are {tuple(rgb.shape[-3:-1])}: cache them at 256 or at image_size {size}")
-        x = to_unit_float(model_frames(rgb, size))
-        if self.generator is None:
-            return normalize_channels(self.augment(x), self.cfg)
-        seed = int(torch.randint(2**62, (1,), generator=self.generator))
-        devices = list(range(torch.cuda.device_count())) if x.is_cuda else []
-        with torch.random.fork_rng(devices=devices):
-            torch.manual_seed(seed)
-            return normalize_channels(self.augment(x), self.cfg)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import torch
 from torch import nn
@@ -56,6 +56,11 @@ class PolicyKind:
         """A module with a traceable ``forward(image[, depth16])`` for the ONNX backends, or None."""
         return None
 
+    def actor(self, model: Any) -> Actor:
+        """What acts step by step on the robot, with whatever memory the kind keeps (reset per episode);
+        ``model`` is the network or the backend that replaces it. Kinds without memory act on each frame alone."""
+        return Stateless(self, model)
+
     # ------------------------------------------------------------ training and checkpoint
 
     def fit(self, ctx: TrainContext) -> dict:
@@ -77,6 +82,28 @@ class PolicyKind:
 
     def config_dict(self) -> dict:
         return dataclasses.asdict(self.config)
+
+
+class Actor(Protocol):
+    """``step(image (1, 3, S, S), depth16 (1, 16) | None) -> (normalized action (7,), done probability | None)``;
+    ``reset()`` at the start of every episode."""
+
+    def reset(self) -> None: ...
+
+    def step(self, image: torch.Tensor, depth16: torch.Tensor | None) -> tuple[torch.Tensor, float | None]: ...
+
+
+class Stateless:
+    """The actor of a kind without memory or done head: ``kind.act`` on each frame."""
+
+    def __init__(self, kind: PolicyKind, model: Any) -> None:
+        self.kind, self.model = kind, model
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, image: torch.Tensor, depth16: torch.Tensor | None) -> tuple[torch.Tensor, float | None]:
+        return self.kind.act(self.model, image, depth16)[0], None
 
 
 def register(cls: type[PolicyKind]) -> type[PolicyKind]:

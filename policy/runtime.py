@@ -15,7 +15,7 @@ import hashlib
 import os
 import tempfile
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,7 @@ from . import checkpoint
 from .data import ActionStats
 from .policies import PolicyKind, kind_for
 from .preprocess import PreprocessConfig, preprocess_depth, preprocess_rgb
+from .registry import Actor
 
 BACKENDS = ("torch", "onnx", "onnx-int8", "torch-bf16", "auto")  # auto: the fastest that applies and is within bound
 # The reduced-precision backends, each with the tag of the error report ``policy-quantize --precision TAG``
@@ -72,25 +73,42 @@ class Policy:
     backend: str = "torch"  # "onnx": ``model`` is an ``OnnxModel``
     checkpoint_sha256: str | None = None  # of the checkpoint file the weights came from
     precision_report: dict | None = None  # ``policy-quantize``'s measurement of this backend, when it has one
+    done_threshold: float | None = None  # the done probability that ends an episode; None: the kind has no done head
+    progress: float | None = field(default=None, init=False)  # the last ``act``'s done probability
+    actor: Actor | None = field(default=None, init=False, repr=False)  # the kind's step-by-step memory
+
+    def __post_init__(self) -> None:
+        self.actor = self.kind.actor(self.model)
 
     @property
     def method(self) -> str:
         return self.kind.name
 
+    def reset(self) -> None:
+        """Forget the last episode (a history of frames, predicted chunks): the robot loop calls it per episode."""
+        self.actor.reset()
+        self.progress = None
+
     @torch.inference_mode()
     def act(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
-        return self.act_batch(rgb[None], None if depth is None else depth[None])[0]
+        """The robot's step: this frame after the ones since ``reset`` (for kinds that remember), and ``progress``."""
+        image, d16 = self._inputs(rgb[None], None if depth is None else depth[None])
+        normalized, self.progress = self.actor.step(image, d16)
+        return self.stats.denormalize(normalized.float().cpu().numpy().reshape(-1))
 
     @torch.inference_mode()
     def act_batch(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
-        image = preprocess_rgb(rgb, self.preprocess).to(self.device)
-        d16 = None
-        if self.preprocess.use_depth:
-            if depth is None:
-                raise ValueError("this policy uses depth: pass the depth frame")
-            d16 = preprocess_depth(depth).to(self.device)
-        normalized = self.kind.act(self.model, image, d16)
+        """Each frame on its own, as at an episode's first step: no memory is read or changed."""
+        normalized = self.kind.act(self.model, *self._inputs(rgb, depth))
         return self.stats.denormalize(normalized.float().cpu().numpy())
+
+    def _inputs(self, rgb: np.ndarray, depth: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        image = preprocess_rgb(rgb, self.preprocess).to(self.device)
+        if not self.preprocess.use_depth:
+            return image, None
+        if depth is None:
+            raise ValueError("this policy uses depth: pass the depth frame")
+        return image, preprocess_depth(depth).to(self.device)
 
     def gripper_closed(self, action: np.ndarray) -> bool:
         """The binarized gripper command (open vs. close hard), at the per-task threshold."""
@@ -314,6 +332,7 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu", backend: s
         backend=backend,
         checkpoint_sha256=sha256,
         precision_report=_measured(path, backend, sha256),
+        done_threshold=None if payload.get("done_threshold") is None else float(payload["done_threshold"]),
     )
 
 

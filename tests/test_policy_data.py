@@ -16,11 +16,10 @@ from conftest import make, options
 from scipy.spatial.transform import Rotation
 
 import policy.data as data
+from policy.augment import AugmentConfig, TrainAugment
 from policy.data import DOBBE_FALLBACK, ActionStats, DataConfig, StickDataset, load_splits
 from policy.preprocess import (
-    AugmentConfig,
     PreprocessConfig,
-    TrainAugment,
     mask_low_confidence,
     preprocess_depth,
     preprocess_rgb,

@@ -30,7 +30,7 @@ def test_bc_and_vinn_are_registered_with_their_configs():
 
 
 def test_unknown_kinds_and_settings_are_refused_by_name():
-    with pytest.raises(ValueError, match=r"unknown policy kind 'act'; registered: \['bc', 'vinn'"):
+    with pytest.raises(ValueError, match=r"unknown policy kind 'act'; registered: \['bc', 'chunk', .*'vinn'"):
         kind_for("act")
     with pytest.raises(ValueError, match=r"policy kind 'vinn' has no setting\(s\) \['kk'\]"):
         kind_for({"name": "vinn", "kk": 3})

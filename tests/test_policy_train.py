@@ -113,6 +113,38 @@ def test_vinn_fits_and_acts(dataset, tmp_path):
     assert a.shape == (7,) and np.isfinite(a).all()
 
 
+def test_the_chunked_policy_trains_remembers_and_knows_when_it_is_done(dataset, tmp_path):
+    """method=chunk with the another-day augmentation: it learns below predicting the mean, its checkpoint records
+    the augmentation and a done threshold chosen on the validation demos, and loaded it acts step by step from a
+    memory that reset() clears (the same frames give the same actions after a reset)."""
+    cfg = config(dataset, tmp_path, method="chunk", augment="another_day",
+                 **{"train.epochs": 4, "method.history": 2, "method.chunk": 3})  # fmt: skip
+    summary = train.run(cfg)
+    assert summary["best_val_loss"] < 0.8 * summary["predict_the_mean_val_loss"], summary
+    best = checkpoint.read(tmp_path / "best.pt")
+    assert best["method"] == "chunk" and best["augmentation"]["depth_far"] == 1.0
+    assert 0.0 < best["done_threshold"] < 1.0 and best["done_validation"]["positives"] > 0
+    assert best["done_validation"]["recall"] > 0.5, best["done_validation"]
+    p = policy.load(tmp_path / "best.pt")
+    assert p.done_threshold == pytest.approx(best["done_threshold"])
+    rng = np.random.default_rng(1)
+    frames = rng.integers(0, 256, (4, 256, 256, 3), dtype=np.uint8)
+    depth = rng.uniform(0.3, 2.0, (4, 192, 256)).astype(np.float32)
+
+    def episode():
+        p.reset()
+        steps = [(p.act(f, d), p.progress) for f, d in zip(frames, depth, strict=True)]
+        return np.stack([a for a, _ in steps]), [q for _, q in steps]
+
+    first, progress = episode()
+    again, _ = episode()
+    np.testing.assert_allclose(again, first, rtol=1e-5, atol=1e-6)
+    assert all(0.0 <= q <= 1.0 for q in progress)
+    # the first step has only itself to go on: what act_batch (each frame alone) gives for that frame
+    np.testing.assert_allclose(first[0], p.act_batch(frames[:1], depth[:1])[0], rtol=1e-4, atol=1e-5)
+    assert not np.allclose(first[3], p.act_batch(frames[3:], depth[3:])[0], atol=1e-6)  # later steps remember
+
+
 def test_policy_eval_and_hydra_cli(trained, dataset, tmp_path):
     _, out = trained
     r = subprocess.run([sys.executable, "-m", "policy.evaluate", str(out / "best.pt"), f"out={tmp_path}"],

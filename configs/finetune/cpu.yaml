@@ -3,7 +3,8 @@
 # policy/config.py (the paper's recipe); this preset lists only what differs.
 defaults:
   - finetune_schema
-  - method: bc        # bc | vinn (policy/policies/); method.k=3 sets a kind's own option
+  - augment: paper   # paper | another_day (configs/finetune/augment/)
+  - method: bc        # bc | chunk | vinn (policy/policies/); method.k=3 sets a kind's own option
   - _self_
 
 model:

@@ -3,6 +3,7 @@
 # minutes on a GPU.
 defaults:
   - finetune_schema
+  - augment: paper   # paper | another_day (configs/finetune/augment/)
   - method: bc
   - _self_
 

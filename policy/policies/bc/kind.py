@@ -31,8 +31,8 @@ class BehaviourCloning(PolicyKind):
         return model(image, depth16)
 
     def loss(self, model: nn.Module, image: torch.Tensor, depth16: torch.Tensor | None,
-             target: torch.Tensor) -> torch.Tensor:  # fmt: skip
-        return nn.functional.mse_loss(model(image, depth16).float(), target.float())
+             batch: dict) -> torch.Tensor:  # fmt: skip
+        return nn.functional.mse_loss(model(image, depth16).float(), batch["action"].float())
 
     def export_module(self, model: nn.Module) -> nn.Module:
         return model
