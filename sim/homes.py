@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .light_colour import kelvin_rgb, lamp_tint
 from .scene import MJCFParts, rgba, vec
 
 EVAL_HOMES: tuple[int, ...] = tuple(range(1000, 1020))  # the held-out homes of the zero-shot evaluation
@@ -175,7 +176,6 @@ class Home:
             [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
         )
         with_sun = rng.random() < SUN_P
-        from .conditions import kelvin_rgb  # sim.conditions imports the tasks, which import this module
 
         sun_rgb = rng.uniform(0.2, 0.7) * kelvin_rgb(rng.uniform(4500, 6500))
         home = cls(
@@ -289,7 +289,6 @@ class Home:
             parts.assets.append(f'    <material name="furniture_{i}_mat" rgba="{rgba(piece.rgb)}"/>')
             parts.assets.append(f'    <material name="furniture_{i}_accent" rgba="{rgba(piece.accent)}"/>')
             parts.worldbody.append(_furniture_body(f"furniture_{i}", piece))
-        from .conditions import lamp_tint
 
         from_lamp = self.lamp_gain * lamp_tint(self.lamp_kelvin)
         diffuse = rng.uniform(0.5, 0.9) * from_lamp

@@ -28,7 +28,8 @@ from . import __version__, lerobot, pose
 from . import trajectory as layout
 from .atomic import replace_folder
 from .contract import ACTION_AXES
-from .inspection import check_trajectory, trajectory_fps
+from .inspection import check_trajectory
+from .measures import trajectory_fps
 from .progress import progress_bar
 from .video import iter_video
 

@@ -59,10 +59,8 @@ def imports_of(name: str, path: Path, is_package: bool, known: set[str]) -> set[
     return found
 
 
-# Imports that still close a circle, each to be moved out: sim.homes takes two colour helpers (kelvin_rgb,
-# lamp_tint) from sim.conditions, which imports the tasks, which import sim.homes; the helpers belong in a module
-# that both import.
-TOLERATED = {("sim.homes", "sim.conditions")}
+# Imports that still close a circle, each to be moved out (none now); the test below fails for one that is gone.
+TOLERATED: set[tuple[str, str]] = set()
 
 
 def import_graph(tolerated: set[tuple[str, str]] = frozenset()) -> dict[str, set[str]]:

@@ -10,7 +10,8 @@ import pytest
 
 import sim  # noqa: F401  (first: MuJoCo's GL backend)
 from sim import conditions
-from sim.conditions import LAMP_K, Lighting, episode_env, kelvin_rgb, lamp_tint, parse, parse_cell
+from sim.conditions import Lighting, episode_env, parse, parse_cell
+from sim.light_colour import LAMP_K, kelvin_rgb, lamp_tint
 from sim.robot_env import StretchEnv
 from stick_data import pose
 
