@@ -116,45 +116,34 @@ def blur_kernel(image_size: int) -> int:
 
 
 class _Draws:
-    """Per-sample random numbers from one generator (or the global RNG), repeated over each sample's frames."""
+    """Per-sample random numbers from one generator (or the global RNG), repeated over each sample's frames;
+    ``only(index)`` is the same stream with every draw cut down to those frames (what an operation on a subset
+    sees)."""
 
-    def __init__(self, samples: int, frames: int, generator: torch.Generator | None) -> None:
-        self.samples, self.frames, self.generator = samples, frames, generator
+    def __init__(self, samples: int, frames: int, generator: torch.Generator | None,
+                 index: torch.Tensor | None = None) -> None:  # fmt: skip
+        self.samples, self.frames, self.generator, self.index = samples, frames, generator, index
+
+    def _cut(self, v: torch.Tensor) -> torch.Tensor:
+        return v if self.index is None else v[self.index]
 
     def uniform(self, low: float = 0.0, high: float = 1.0, *shape: int) -> torch.Tensor:
         u = torch.rand(self.samples, *shape, generator=self.generator)
-        return (low + (high - low) * u).repeat_interleave(self.frames, dim=0)
+        return self._cut((low + (high - low) * u).repeat_interleave(self.frames, dim=0))
 
     def normal(self, *shape: int) -> torch.Tensor:
-        return torch.randn(self.samples, *shape, generator=self.generator).repeat_interleave(self.frames, dim=0)
+        v = torch.randn(self.samples, *shape, generator=self.generator)
+        return self._cut(v.repeat_interleave(self.frames, dim=0))
 
     def chosen(self, p: float) -> torch.Tensor:
         """A boolean per frame: its sample was chosen with probability ``p``."""
         return self.uniform() < p
 
     def per_frame_normal(self, shape: tuple[int, ...]) -> torch.Tensor:
-        return torch.randn(self.samples * self.frames, *shape, generator=self.generator)
+        return self._cut(torch.randn(self.samples * self.frames, *shape, generator=self.generator))
 
-    def only(self, index: torch.Tensor) -> _Subset:
-        """The same stream, each draw cut down to the frames ``index`` (what an operation on a subset sees)."""
-        return _Subset(self, index)
-
-
-class _Subset:
-    def __init__(self, draws: _Draws, index: torch.Tensor) -> None:
-        self.draws, self.index = draws, index
-
-    def uniform(self, low: float = 0.0, high: float = 1.0, *shape: int) -> torch.Tensor:
-        return self.draws.uniform(low, high, *shape)[self.index]
-
-    def normal(self, *shape: int) -> torch.Tensor:
-        return self.draws.normal(*shape)[self.index]
-
-    def chosen(self, p: float) -> torch.Tensor:
-        return self.draws.chosen(p)[self.index]
-
-    def per_frame_normal(self, shape: tuple[int, ...]) -> torch.Tensor:
-        return self.draws.per_frame_normal(shape)[self.index]
+    def only(self, index: torch.Tensor) -> _Draws:
+        return _Draws(self.samples, self.frames, self.generator, index)
 
 
 def on_chosen(x: torch.Tensor, chosen: torch.Tensor, op, *args) -> torch.Tensor:
