@@ -50,6 +50,7 @@ import socket
 import struct
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -284,8 +285,10 @@ def describe(policy: object) -> dict:
     return policy_info(info)
 
 
-def server_handshake(conn: socket.socket, token: str, info: dict, deadline: float) -> SessionKeys:
-    """hello -> auth (checked) -> signed ready carrying ``info``; the whole exchange by ``deadline``."""
+def server_handshake(conn: socket.socket, token: str, info: dict, deadline: float,
+                     authenticated: Callable[[], None] = lambda: None) -> SessionKeys:  # fmt: skip
+    """hello -> auth (checked) -> ``authenticated()`` -> signed ready carrying ``info``; the whole exchange by
+    ``deadline``. What ``authenticated`` does is done before the client hears that the session is ready."""
     server_nonce = secrets.token_hex(16)
     send_message(conn, {"type": "hello", "version": VERSION, "nonce": server_nonce}, deadline=deadline)
     frame = read_frame(conn, MAX_HEADER_BYTES, deadline)
@@ -298,6 +301,7 @@ def server_handshake(conn: socket.socket, token: str, info: dict, deadline: floa
     except AuthError:
         send_message(conn, {"type": "error", "error": "unauthorized"}, deadline=deadline)
         raise AuthError("client failed to authenticate") from None
+    authenticated()
     send_message(conn, {"type": "ready", "seq": 0, "policy": info}, key=keys.s2c, deadline=deadline)
     return keys
 
@@ -390,8 +394,8 @@ class PolicyServer:
 
     def _serve(self, conn: socket.socket) -> None:
         deadline = time.monotonic() + self.handshake_timeout_s
-        keys = server_handshake(conn, self.token, describe(self.policy), deadline)
-        self._reset_policy()  # a new session is a new robot run: no memory of the last one's frames
+        # a new session is a new robot run: no memory of the last one's frames, and only for a client with the token
+        keys = server_handshake(conn, self.token, describe(self.policy), deadline, authenticated=self._reset_policy)
         expected = 1
         while not self._stop.is_set():
             deadline = time.monotonic() + self.idle_timeout_s
