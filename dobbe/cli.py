@@ -71,6 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--retries", type=int, default=0,
                    help="with --conditions: attempts after one that ends without done or success (step limit, "
                         "blocked, refused), from the same start, the scene left as it was")  # fmt: skip
+    e.add_argument("--homes", default=None, metavar="A-B|H[,H...]|eval",
+                   help="numbered homes (sim.homes) to evaluate in, 'eval' for the held-out sim.homes.EVAL_HOMES "
+                        "(the zero-shot protocol): --episodes per home and condition (default 10, each start once), "
+                        "resumable, per home and pooled, with 95 %% intervals")  # fmt: skip
     s = sub.add_parser("suite", help="every sim task family -> a results table in docs/results.md")
     _common(s, "runs/suite")
     s.add_argument("--tasks", nargs="+", default=None, help="subset of task families")
@@ -110,10 +114,28 @@ def main(argv: list[str] | None = None) -> int:
     hm.add_argument("--workers", type=int, default=0, help="parallel home processes (default: one per core)")
     hm.add_argument("--size", default="640x480", help="camera RGB size (default 640x480)")
     hm.add_argument("--no-shadows", action="store_true", help="render without shadows (faster)")
+    z = sub.add_parser("zero-shot", help="policies taught in H numbered homes x D demos each, scored in held-out "
+                       "homes they never saw: the homes-scaling curve, with intervals and what each point cost")  # fmt: skip
+    z.add_argument("--task", required=True, help="simulated task (see `sim-stick tasks`)")
+    z.add_argument("--points", nargs="+", default=["1x40", "5x8", "10x4", "20x2", "40x1"], metavar="HxD",
+                   help="homes x demos per home (default: 40 demos over 1, 5, 10, 20 and 40 homes)")  # fmt: skip
+    z.add_argument("--eval-homes", default="1000-1004", metavar="A-B|H[,H...]|eval",
+                   help="held-out homes to score in (default 1000-1004; 'eval': all of sim.homes.EVAL_HOMES)")  # fmt: skip
+    z.add_argument("--episodes", type=int, default=10, help="episodes per held-out home (default 10, each start once)")
+    z.add_argument("--corpus", type=Path, default=None, help="the `dobbe homes` corpus (default runs/homes/TASK)")
+    z.add_argument(
+        "--out", type=Path, default=None, help="points' policies and evaluations (default runs/zero_shot/TASK)"
+    )
+    z.add_argument("--train", nargs="*", default=None, metavar="OVERRIDE",
+                   help="policy-train overrides on the cpu config (default: augment=another_day)")  # fmt: skip
+    z.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
+    z.add_argument("--results", type=Path, default=RESULTS, help="the results file to write the table into")
     args = p.parse_args(argv)
 
     if args.command == "homes":
         return _homes(args)
+    if args.command == "zero-shot":
+        return _zero_shot(args)
     if args.command == "demo":
         from dataclasses import replace
 
@@ -158,6 +180,35 @@ def main(argv: list[str] | None = None) -> int:
         append_results(args.results, f"Ablation: {args.name}{on_task}{on_cells}", body)
     print(body)
     print(json.dumps(rows))
+    return 0
+
+
+def _zero_shot(args: argparse.Namespace) -> int:
+    from .experiments import append_results
+    from .scaling import ANOTHER_DAY, Point, scaling, scaling_table
+
+    try:
+        points = [Point.parse(t) for t in args.points]
+        eval_homes = parse_homes(args.eval_homes)
+        corpus = args.corpus or Path("runs/homes") / args.task
+        out = args.out or Path("runs/zero_shot") / args.task
+        out.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        rows = scaling(args.task, corpus, out, points, eval_homes, args.episodes,
+                       ANOTHER_DAY if args.train is None else args.train, args.workers)  # fmt: skip
+    except ValueError as e:
+        print(f"dobbe zero-shot: {e}", file=sys.stderr)
+        return 2
+    body = (f"`dobbe zero-shot --task {args.task}`: BC (`cpu` config, overrides "
+            f"`{' '.join(ANOTHER_DAY if args.train is None else args.train) or 'none'}`) taught in homes 0..H-1 "
+            f"(H x D demonstrations), scored in held-out homes {args.eval_homes} ({args.episodes} episodes each, "
+            "nominal). Intervals: Wilson over episodes, and a percentile bootstrap that resamples whole homes "
+            "(episodes in one home are not independent). Record: worker seconds for the point's demonstrations; "
+            "train and eval: wall seconds.\n\n" + scaling_table(rows)
+            + f"\n\nWall time {time.perf_counter() - t0:.0f} s for this run (reused parts not counted).")  # fmt: skip
+    append_results(args.results, f"Zero-shot in held-out homes: {args.task} (dobbe zero-shot)", body)
+    print(body)
+    print(json.dumps({"task": args.task, "rows": rows}))
     return 0
 
 
@@ -227,6 +278,15 @@ def _claims(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    if args.homes is None and args.seeds is None:
+        from policy.provenance import recorded_homes
+
+        if recorded_homes(args.checkpoint, args.task):
+            print("dobbe eval: the policy was taught in numbered homes: evaluating zero-shot in the held-out ones "
+                  "(--homes eval; --homes or --seeds picks others)", file=sys.stderr)  # fmt: skip
+            args.homes = "eval"
+    if args.homes is not None:
+        return _eval_homes(args)
     if args.seeds is None:
         from policy.provenance import recorded_scene
 
@@ -250,6 +310,53 @@ def _eval(args: argparse.Namespace) -> int:
         write_report(args.out / "report", {**summary, "starts": len(episodes), "evaluated_on": "simulated Stretch",
                                            "encoder": "see checkpoint"}, episodes, grasp, [])  # fmt: skip
     print(json.dumps(summary))
+    return 0
+
+
+def parse_homes(text: str) -> list[int]:
+    """``1000-1004``, ``3,7,9`` or ``eval`` (every held-out home) as home numbers, each once, in order."""
+    from sim.homes import EVAL_HOMES
+
+    if text.strip() == "eval":
+        return list(EVAL_HOMES)
+    homes: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            span = range(int(lo), int(hi) + 1) if sep else [int(lo)]
+        except ValueError:
+            raise ValueError(f"--homes {text!r}: {part!r} is neither a home number nor a range A-B") from None
+        homes += [h for h in span if h not in homes]
+    if not homes or min(homes) < 0:
+        raise ValueError(f"--homes {text!r}: need home numbers >= 0")
+    return homes
+
+
+def _eval_homes(args: argparse.Namespace) -> int:
+    import time
+
+    from policy.provenance import recorded_homes
+    from sim import conditions
+
+    from .trials import STARTS, evaluate_homes, homes_summary, homes_table
+
+    try:
+        homes = parse_homes(args.homes)
+        cells = [c.label for c in conditions.parse(args.conditions or "nominal")]
+    except ValueError as e:
+        print(f"dobbe eval: {e}", file=sys.stderr)
+        return 2
+    taught = set(recorded_homes(args.checkpoint, args.task)) & set(homes)
+    if taught:
+        print(f"dobbe eval: note: home(s) {sorted(taught)} are among the policy's training homes: not zero-shot there",
+              file=sys.stderr)  # fmt: skip
+    t0 = time.perf_counter()
+    results = evaluate_homes(args.checkpoint, args.task, homes, cells, args.episodes or STARTS, args.out,
+                             rgb_size=parse_size(args.size), backend=args.backend, workers=args.workers,
+                             done=args.done, retries=args.retries)  # fmt: skip
+    report = homes_summary(args.checkpoint, args.task, results, time.perf_counter() - t0)
+    print(homes_table(report))
+    print(json.dumps(report))
     return 0
 
 

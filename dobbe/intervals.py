@@ -65,3 +65,23 @@ def compare(a: Rate, b: Rate) -> str:
     if ahi < blo:
         return "<"
     return "~"
+
+
+def cluster_bootstrap(clusters: list[tuple[int, int]], draws: int = 10000, seed: int = 0,
+                      level: float = 0.95) -> tuple[float, float]:  # fmt: skip
+    """Percentile interval of a pooled rate over ``clusters`` of (successes, episodes), resampling whole clusters
+    with replacement: episodes in one home share its fixture and light, so a pooled Wilson interval (which treats
+    every episode as independent) is too narrow when homes differ. ``(0, 1)`` without clusters."""
+    if not clusters:
+        return 0.0, 1.0
+    import numpy as np
+
+    k = np.array([c[0] for c in clusters], dtype=np.float64)
+    n = np.array([c[1] for c in clusters], dtype=np.float64)
+    if (n <= 0).any() or (k < 0).any() or (k > n).any():
+        raise ValueError(f"need 0 <= successes <= episodes > 0 in every cluster, got {clusters}")
+    pick = np.random.default_rng(seed).integers(len(clusters), size=(draws, len(clusters)))
+    pooled = k[pick].sum(axis=1) / n[pick].sum(axis=1)
+    tail = (1 - level) / 2
+    lo, hi = np.quantile(pooled, [tail, 1 - tail])
+    return float(lo), float(hi)

@@ -67,6 +67,12 @@ class EpisodeJob:
     result_file: str
     done: bool = False  # episodes end on the policy's done head; success is the sim's check at the end
     retries: int = 0
+    home: int | None = None  # a numbered home (sim.homes) instead of scene ``seed``
+
+    @property
+    def draw_seed(self) -> list[int]:
+        """Where the conditions' draws come from: the scene (or home) and the episode."""
+        return [self.seed if self.home is None else self.home, self.index]
 
     @property
     def start(self) -> int:
@@ -77,10 +83,11 @@ def checkpoint_id(path: Path) -> str:
     return hashlib.sha1(Path(path).read_bytes()).hexdigest()[:16]
 
 
-def default_out(checkpoint: Path, task: str, seed: int, ending: dict | None = None) -> Path:
+def default_out(checkpoint: Path, task: str, seed: int, ending: dict | None = None, home: int | None = None) -> Path:
     ending = ending or NO_RETRIES
     mode = ("_done" if ending["done"] else "") + (f"_retries{ending['retries']}" if ending["retries"] else "")
-    return Path(checkpoint).resolve().parent / "conditions" / f"{task}_seed{seed}{mode}"
+    scene = f"seed{seed}" if home is None else f"home{home}"
+    return Path(checkpoint).resolve().parent / "conditions" / f"{task}_{scene}{mode}"
 
 
 def cell_dir(out: Path, cell: str) -> Path:
@@ -88,17 +95,17 @@ def cell_dir(out: Path, cell: str) -> Path:
 
 
 def _claim_run(out: Path, checkpoint: Path, task: str, seed: int, rgb_size: tuple[int, int], cells: list[str],
-               used: dict, ending: dict | None = None) -> dict[str, dict]:  # fmt: skip
-    """Results in ``out`` are only ever of one checkpoint, task, scene, camera size and way of ending episodes
+               used: dict, ending: dict | None = None, home: int | None = None) -> dict[str, dict]:  # fmt: skip
+    """Results in ``out`` are only ever of one checkpoint, task, scene (or home), camera size and way of ending episodes
     (``ending``: done and retries), and each cell's of one backend: ``used`` (``robot_server.runner.policy_record``)
     is recorded for the cells that have none yet, and a cell recorded with another backend is refused. Returns the
     record of each of ``cells``."""
     ending = ending or dict(NO_RETRIES)
-    identity = {"checkpoint": checkpoint_id(checkpoint), "task": task, "seed": seed, "rgb_size": list(rgb_size),
-                **ending}  # fmt: skip
+    identity = {"checkpoint": checkpoint_id(checkpoint), "task": task, "seed": seed, "home": home,
+                "rgb_size": list(rgb_size), **ending}  # fmt: skip
     f = out / RUN_FILE
     run = json.loads(f.read_text()) if f.is_file() else dict(identity)
-    old = {key: run.get(key, NO_RETRIES.get(key)) for key in identity}
+    old = {key: run.get(key, NO_RETRIES.get(key)) for key in identity}  # absent: what runs before it meant
     if old != identity:
         raise ValueError(f"{f}: results of another evaluation ({old}); pass another --out or delete it")
     recorded = run.setdefault("cells", {})
@@ -172,7 +179,9 @@ def run_episode(job: EpisodeJob) -> dict:
     t0 = time.perf_counter()
     acting, kinematics = _shared(job.checkpoint, job.backend)
     cell = conditions.parse_cell(job.cell)
-    env = conditions.episode_env(job.task, job.seed, cell.conditions, [job.seed, job.index], rgb_size=job.rgb_size)
+    env = conditions.episode_env(
+        job.task, job.seed, cell.conditions, job.draw_seed, rgb_size=job.rgb_size, home=job.home
+    )
     session = sim_session(env, acting, kinematics, job.task, done=job.done, retries=job.retries)
     try:
         from robot_server.runner import run_one
@@ -180,7 +189,8 @@ def run_episode(job: EpisodeJob) -> dict:
         r = run_one(session, job.start, job.index)
     finally:
         session.close()
-    result = {"cell": job.cell, "index": job.index, **r.summary(), "backend": acting.backend,
+    scene = {"seed": job.seed} if job.home is None else {"home": job.home}
+    result = {"cell": job.cell, "index": job.index, **scene, **r.summary(), "backend": acting.backend,
               "wall_seconds": round(time.perf_counter() - t0, 2)}  # fmt: skip
     write_bytes_atomic(job.result_file, json.dumps(result).encode())
     return result
@@ -200,8 +210,8 @@ def sim_session(env, acting, kinematics, task: str, done: bool = False, retries:
 
 
 def plan(checkpoint: Path, task: str, seed: int, cells: list[str], episodes: int, out: Path,
-         rgb_size: tuple[int, int], backend: str,
-         ending: dict | None = None) -> tuple[list[EpisodeJob], dict[str, list[dict]]]:  # fmt: skip
+         rgb_size: tuple[int, int], backend: str, ending: dict | None = None,
+         home: int | None = None) -> tuple[list[EpisodeJob], dict[str, list[dict]]]:  # fmt: skip
     """The jobs still to run and the results already on disk, per cell. Jobs go episode by episode across the
     cells, so an interrupted (or still running) evaluation has every cell's first episodes."""
     jobs, done = [], {cell: [] for cell in cells}
@@ -212,7 +222,7 @@ def plan(checkpoint: Path, task: str, seed: int, cells: list[str], episodes: int
                 done[cell].append(json.loads(f.read_text()))
             else:
                 jobs.append(EpisodeJob(str(checkpoint), task, seed, cell, i, rgb_size, backend, str(f),
-                                       **(ending or NO_RETRIES)))  # fmt: skip
+                                       **(ending or NO_RETRIES), home=home))  # fmt: skip
     return jobs, done
 
 
@@ -223,32 +233,66 @@ def evaluate_conditions(checkpoint: Path, task: str, cells: list[str], seed: int
     """Per cell, the results of its ``episodes`` episodes (run now or read back from ``out``), with the record of
     the policy that ran them. ``done``: episodes end on the policy's done head (success judged at the end);
     ``retries``: attempts after one that ends without it (``robot_server.runner.RETRY_ON``)."""
+    ending = {"done": bool(done), "retries": int(retries)}
+    scene = Scene(seed, None, Path(out) if out is not None else None)
+    return _evaluate(checkpoint, task, cells, [scene], episodes, rgb_size, backend, workers, progress, ending)[scene]
+
+
+def evaluate_homes(checkpoint: Path, task: str, homes: list[int], cells: list[str] = ("nominal",),
+                   episodes: int = STARTS, out: Path | None = None, rgb_size: tuple[int, int] = (640, 480),
+                   backend: str = "auto", workers: int = 0, progress: bool = True, done: bool = False,
+                   retries: int = 0) -> dict[int, CellResults]:  # fmt: skip
+    """``evaluate_conditions`` in each numbered home of ``homes`` (``sim.homes``; the zero-shot protocol uses the
+    held-out ``EVAL_HOMES``), every home's episodes in one pool; each home's results under ``out/home<N>``."""
+    ending = {"done": bool(done), "retries": int(retries)}
+    scenes = [Scene(0, h, Path(out) / f"home{h}" if out is not None else None) for h in homes]
+    found = _evaluate(checkpoint, task, cells, scenes, episodes, rgb_size, backend, workers, progress, ending)
+    return {s.home: found[s] for s in scenes}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Where episodes run: scene ``seed`` or numbered ``home``, their results under ``out`` (None: the default)."""
+
+    seed: int
+    home: int | None
+    out: Path | None
+
+
+def _evaluate(checkpoint: Path, task: str, cells: list[str], scenes: list[Scene], episodes: int,
+              rgb_size: tuple[int, int], backend: str, workers: int, progress: bool,
+              ending: dict) -> dict[Scene, CellResults]:  # fmt: skip
     from robot_server.runner import policy_record
     from sim import conditions
 
     for c in cells:
         conditions.parse_cell(c)  # unknown names fail here, before any work
     checkpoint = Path(checkpoint).resolve()
-    ending = {"done": bool(done), "retries": int(retries)}
-    out = Path(out) if out is not None else default_out(checkpoint, task, seed, ending)
-    out.mkdir(parents=True, exist_ok=True)
     used = policy_record(_load_policy(str(checkpoint), backend))
-    records = _claim_run(out, checkpoint, task, seed, rgb_size, cells, used, ending)
-    jobs, results = plan(checkpoint, task, seed, cells, episodes, out, rgb_size, used["backend"], ending)
+    jobs, results, records = [], {}, {}
+    for scene in scenes:
+        out = scene.out or default_out(checkpoint, task, scene.seed, ending, scene.home)
+        out.mkdir(parents=True, exist_ok=True)
+        records[scene] = _claim_run(out, checkpoint, task, scene.seed, rgb_size, cells, used, ending, scene.home)
+        todo, results[scene] = plan(checkpoint, task, scene.seed, cells, episodes, out, rgb_size, used["backend"],
+                                    ending, scene.home)  # fmt: skip
+        skipped = sum(map(len, results[scene].values()))
+        if todo and skipped and progress:
+            print(f"{out}: {skipped} episodes already done, {len(todo)} to run", file=sys.stderr)
+        jobs += todo
     if jobs:
-        skipped = sum(map(len, results.values()))
-        if skipped and progress:
-            print(f"{out}: {skipped} episodes already done, {len(jobs)} to run", file=sys.stderr)
+        by_job = {(s.seed, s.home): results[s] for s in scenes}
         bar = progress_bar(total=len(jobs), desc="episodes", unit="ep", disable=not progress, file=sys.stderr)
         try:
-            for r in _run(jobs, workers):
-                results[r["cell"]].append(r)
+            for job, r in _run(jobs, workers):
+                by_job[(job.seed, job.home)][r["cell"]].append(r)
                 bar.update(1)
         finally:
             bar.close()
-    for rs in results.values():
-        rs.sort(key=lambda r: r["index"])
-    return CellResults(results, records)
+    for per_cell in results.values():
+        for rs in per_cell.values():
+            rs.sort(key=lambda r: r["index"])
+    return {s: CellResults(results[s], records[s]) for s in scenes}
 
 
 def _run(jobs: list[EpisodeJob], workers: int):
@@ -256,12 +300,13 @@ def _run(jobs: list[EpisodeJob], workers: int):
     if workers == 1:
         _worker_init()
         for job in jobs:
-            yield run_episode(job)
+            yield job, run_episode(job)
         return
     ctx = multiprocessing.get_context("spawn")  # MuJoCo's GL contexts and torch do not survive fork
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init) as pool:
-        for future in as_completed([pool.submit(run_episode, j) for j in jobs]):
-            yield future.result()
+        futures = {pool.submit(run_episode, j): j for j in jobs}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
 
 
 def rates(results: dict[str, list[dict]]) -> dict[str, CellRate]:
@@ -311,3 +356,35 @@ def summary(checkpoint: Path, task: str, seed: int, per_cell: dict[str, Rate], s
     shared = records[0] if records and all(r == records[0] for r in records) else None
     return {"checkpoint": str(checkpoint), "task": task, "seed": seed, "wall_seconds": round(seconds, 1),
             "policy": shared, "conditions": cells}  # fmt: skip
+
+
+def homes_summary(checkpoint: Path, task: str, results: dict[int, CellResults], seconds: float) -> dict:
+    """The zero-shot evaluation's JSON summary: per cell, the rate pooled over the homes (its Wilson interval, and
+    the interval from resampling whole homes, which counts how much homes differ) and each home's rate."""
+    from .intervals import cluster_bootstrap
+
+    cells = list(next(iter(results.values())).keys()) if results else []
+    pooled = {}
+    for cell in cells:
+        per_home = {h: rates(rs)[cell] for h, rs in results.items()}
+        total = Rate(sum(r.successes for r in per_home.values()), sum(r.episodes for r in per_home.values()))
+        lo, hi = cluster_bootstrap([(r.successes, r.episodes) for r in per_home.values() if r.episodes])
+        pooled[cell] = {**total.as_dict(), "homes_bootstrap95": [round(lo, 4), round(hi, 4)],
+                        "per_home": {str(h): r.as_dict() for h, r in per_home.items()}}  # fmt: skip
+    return {"checkpoint": str(checkpoint), "task": task, "homes": sorted(results), "wall_seconds": round(seconds, 1),
+            "conditions": pooled}  # fmt: skip
+
+
+def homes_table(report: dict) -> str:
+    """One row per cell: pooled k/n, its Wilson interval, the homes-resampled interval, and the homes' own rates."""
+    lines = [
+        "| condition | homes | success | 95 % Wilson | 95 % over homes | per home |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for cell, c in report["conditions"].items():
+        (wlo, whi), (blo, bhi) = c["wilson95"], c["homes_bootstrap95"]
+        each = " ".join(f"{h}:{r['successes']}/{r['episodes']}" for h, r in c["per_home"].items())
+        lines.append(f"| {cell} | {len(c['per_home'])} | {c['successes']}/{c['episodes']} = "
+                     f"{100 * c['success_rate']:.0f} % | [{100 * wlo:.0f}, {100 * whi:.0f}] | "
+                     f"[{100 * blo:.0f}, {100 * bhi:.0f}] | {each} |")  # fmt: skip
+    return "\n".join(lines)

@@ -400,12 +400,13 @@ def draw_rng(draw_seed: int | Iterable[int], condition: Condition) -> np.random.
 
 
 def episode_env(task: str | Task, seed: int, conditions: Iterable[Condition], draw_seed: int | Iterable[int],
-                rgb_size: tuple[int, int] = (640, 480), shadows: bool = True):  # fmt: skip
-    """The simulated Stretch in scene ``seed`` of ``task`` with ``conditions`` drawn from ``draw_seed``."""
+                rgb_size: tuple[int, int] = (640, 480), shadows: bool = True, home: int | None = None):  # fmt: skip
+    """The simulated Stretch in scene ``seed`` (or numbered home ``home``) of ``task`` with ``conditions`` drawn
+    from ``draw_seed``."""
     from . import tasks
     from .robot_env import StretchEnv
 
-    task = tasks.make(task, seed=seed, shadows=shadows) if isinstance(task, str) else task
+    task = tasks.make(task, seed=seed, shadows=shadows, home=home) if isinstance(task, str) else task
     draws = [(c, draw_rng(draw_seed, c)) for c in conditions]
     for c, rng in draws:
         c.prepare(task, rng)

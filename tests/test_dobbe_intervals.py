@@ -53,3 +53,19 @@ def test_variants_are_different_only_when_their_intervals_separate():
     assert Rate(23, 45).text() == "23/45 = 51 % [37, 65]"
     assert Rate(23, 45).as_dict() == {"episodes": 45, "successes": 23, "success_rate": 0.5111,
                                       "wilson95": [0.37, 0.6504]}  # fmt: skip
+
+
+def test_resampling_homes_widens_the_interval_only_when_homes_differ():
+    from dobbe.intervals import cluster_bootstrap
+
+    alike = [(5, 10)] * 6  # every home at 50 %: no spread between homes, the interval collapses
+    assert cluster_bootstrap(alike) == (0.5, 0.5)
+    apart = [(10, 10), (0, 10)] * 3  # the same 30/60 pooled, but homes all-or-nothing
+    lo, hi = cluster_bootstrap(apart)
+    wlo, whi = wilson(30, 60)
+    assert lo < wlo and hi > whi  # wider than Wilson, which counts 60 independent episodes
+    assert 0.15 < lo < 0.3 and 0.7 < hi < 0.85  # a resample of 6 homes: k of 6 all-successes, k ~ Binomial(6, 1/2)
+    assert cluster_bootstrap(apart, seed=0) == cluster_bootstrap(apart, seed=0)
+    assert cluster_bootstrap([]) == (0.0, 1.0)
+    with pytest.raises(ValueError):
+        cluster_bootstrap([(3, 2)])

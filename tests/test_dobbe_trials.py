@@ -101,3 +101,51 @@ def test_an_episode_on_disk_from_another_backend_is_refused_even_without_its_rec
                                   workers=1, progress=False)  # fmt: skip
     assert results["mount"] == [old] and results.policy["mount"]["backend"] == "torch"
     assert "counted as torch (fp32)" in capsys.readouterr().err
+
+
+def test_homes_run_each_in_its_own_numbered_home_resumably(ckpt, tmp_path, monkeypatch):
+    from dobbe.trials import evaluate_homes
+
+    out = tmp_path / "zero_shot"
+    seen = []
+    import sim.conditions as conditions
+
+    real = conditions.episode_env
+    monkeypatch.setattr(conditions, "episode_env", lambda *a, **k: seen.append(k["home"]) or real(*a, **k))
+    first = evaluate_homes(ckpt, "drawer_open", [1000, 1003], episodes=2, out=out, rgb_size=SIZE, workers=1,
+                           progress=False)  # fmt: skip
+    assert sorted(seen) == [1000, 1000, 1003, 1003]  # each episode in its home's scene
+    assert list(first) == [1000, 1003]
+    for home in (1000, 1003):
+        rs = first[home]["nominal"]
+        assert [r["index"] for r in rs] == [0, 1] and {r["home"] for r in rs} == {home}
+        run = json.loads((out / f"home{home}" / "run.json").read_text())
+        assert run["home"] == home and run["seed"] == 0
+    again = evaluate_homes(ckpt, "drawer_open", [1000, 1003], episodes=2, out=out, rgb_size=SIZE, workers=1,
+                           progress=False)  # fmt: skip
+    assert len(seen) == 4 and again == first  # read back, nothing rerun
+    mixed = tmp_path / "mixed"  # scene 0's results where home 1000's would go: refused, never counted as its
+    evaluate_conditions(ckpt, "drawer_open", ["nominal"], episodes=1, out=mixed / "home1000", rgb_size=SIZE,
+                        workers=1, progress=False)  # fmt: skip
+    with pytest.raises(ValueError, match="results of another evaluation"):
+        evaluate_homes(ckpt, "drawer_open", [1000], episodes=1, out=mixed, rgb_size=SIZE, workers=1, progress=False)
+
+
+def test_the_cli_evaluates_held_out_homes_with_pooled_and_per_home_intervals(ckpt, tmp_path, capsys):
+    from dobbe.cli import parse_homes
+
+    assert parse_homes("1000-1002,1001,7") == [1000, 1001, 1002, 7] and len(parse_homes("eval")) == 20
+    with pytest.raises(ValueError, match="neither a home number"):
+        parse_homes("10-x")
+    code = dobbe(["eval", str(ckpt), "--homes", "1000,1001", "--episodes", "1", "--workers", "1", "--size",
+                  "160x120", "--out", str(tmp_path)])  # fmt: skip
+    assert code == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads(lines[-1])
+    assert summary["homes"] == [1000, 1001]
+    nominal = summary["conditions"]["nominal"]
+    assert nominal["episodes"] == 2 and set(nominal["per_home"]) == {"1000", "1001"}
+    assert sum(h["successes"] for h in nominal["per_home"].values()) == nominal["successes"]
+    assert 0 <= nominal["homes_bootstrap95"][0] <= nominal["success_rate"] <= nominal["homes_bootstrap95"][1] <= 1
+    assert any(line.startswith("| nominal | 2 |") for line in lines)
+    assert dobbe(["eval", str(ckpt), "--homes", "-3"]) == 2

@@ -12,6 +12,7 @@ robot_model: stretch3   # stretch3 (SG3 + D405; the simulated Stretch) | stretch
 mount: null             # the phone's measured pose: mount.json from `robot-server calibrate-mount`; null: the variant's design
 task: drawer_open       # sim task (sim-stick tasks lists them); with the real robot: a label for the logs
 seed: null              # sim scene seed; null: the scene the policy's demonstrations were recorded in
+home: null              # sim numbered home (sim.homes; held out: EVAL_HOMES 1000-1019); null: one the policy was taught in, or the seed's scene
 episodes: 10            # cycling through the robot's starts (sim: sim.robot_env.EVAL_STARTS; stretch: start_offsets)
 first_start: 0
 interactive: false      # true: keyboard commands (home, start I, step, run N, stop, status, quit)

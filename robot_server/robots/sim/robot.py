@@ -15,17 +15,44 @@ from ...registry import RobotSetup
 
 
 def make_robot(cfg: dict) -> RobotSetup:
-    """``robot=sim``: the Stretch in the home of ``task`` (scene ``seed``, by default the scene the policy's
-    demonstrations were recorded in), rendering ``rgb_size`` frames, under the "another day" conditions
-    ``sim_conditions`` (``sim.conditions`` cell text, e.g. ``lighting+mount@0.5``; drawn from ``sim_draw``)."""
+    """``robot=sim``: the Stretch in the home of ``task`` (scene ``seed`` or numbered home ``home``, by default
+    where the policy's demonstrations were recorded), rendering ``rgb_size`` frames, under the "another day"
+    conditions ``sim_conditions`` (``sim.conditions`` cell text, e.g. ``lighting+mount@0.5``; drawn from
+    ``sim_draw``)."""
     from sim import conditions
 
-    seed = scene_seed(cfg)
+    seed, home = sim_scene(cfg)
     cell = conditions.parse_cell(cfg.get("sim_conditions") or "nominal")
-    env = conditions.episode_env(cfg["task"], seed, cell.conditions, [seed, int(cfg.get("sim_draw") or 0)],
-                                 rgb_size=tuple(cfg.get("rgb_size", (640, 480))))  # fmt: skip
+    draw = [seed if home is None else home, int(cfg.get("sim_draw") or 0)]
+    env = conditions.episode_env(cfg["task"], seed, cell.conditions, draw, rgb_size=tuple(cfg.get("rgb_size", (640, 480))),
+                                 home=home)  # fmt: skip
     robot = SimRobot(env)
     return RobotSetup(robot, default_camera="sim", judge=robot.success)
+
+
+def sim_scene(cfg: dict) -> tuple[int, int | None]:
+    """(scene seed, numbered home or None) to evaluate in: ``home`` when given (a note when the policy was not
+    taught there), else one of the homes the policy's demonstrations were recorded in (``policy.provenance``),
+    else the scene of ``scene_seed``."""
+    from policy.provenance import recorded_homes
+
+    told = cfg.get("home")
+    taught = recorded_homes(cfg["policy"], cfg.get("task")) if cfg.get("policy") else []
+    if told is not None:
+        if taught and int(told) not in taught:
+            print(f"robot-server: home={told} is not among the {len(taught)} home(s) the policy was taught in "
+                  f"({cfg['policy']}): a home it has never seen", file=sys.stderr)  # fmt: skip
+        return int(cfg.get("seed") or 0), int(told)
+    if taught and cfg.get("seed") is None:
+        print(f"robot-server: the policy was taught in {len(taught)} numbered home(s) ({_span(taught)}); evaluating "
+              f"in home {taught[0]}, one of them (home=H picks another, e.g. a held-out one of sim.homes.EVAL_HOMES)",
+              file=sys.stderr)  # fmt: skip
+        return 0, taught[0]
+    return scene_seed(cfg), None
+
+
+def _span(numbers: list[int]) -> str:
+    return str(numbers[0]) if len(numbers) == 1 else f"{numbers[0]}..{numbers[-1]}"
 
 
 def scene_seed(cfg: dict) -> int:

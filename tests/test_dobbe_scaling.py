@@ -1,0 +1,62 @@
+"""``dobbe zero-shot``'s pieces: the points of the homes-scaling curve, the demonstrations each home needs, and
+a point's dataset as links into the shared corpus (the first D demonstrations of homes 0..H-1, nothing else)."""
+
+from __future__ import annotations
+
+import pytest
+
+from dobbe.homes import ENV, home_name
+from dobbe.scaling import Point, demos_needed, scaling_table, subset
+from policy.data import DataConfig, discover
+from policy.provenance import of_dataset
+from stick_data import trajectory as layout
+
+
+def test_points_parse_and_the_corpus_records_each_home_for_its_most_demanding_point():
+    points = [Point.parse(t) for t in ("1x40", "5x8", "10x4", "20X2", "40x1")]
+    assert [p.homes * p.demos_per_home for p in points] == [40] * 5 and points[3].label == "20x2"
+    need = demos_needed(points)
+    assert need[0] == 40 and need[1] == need[4] == 8 and need[5] == need[9] == 4 and need[19] == 2 and need[39] == 1
+    assert sum(need.values()) == 40 + 4 * 8 + 5 * 4 + 10 * 2 + 20 * 1 and 40 not in need
+    for bad in ("20", "0x3", "2xtwo"):
+        with pytest.raises(ValueError, match="point"):
+            Point.parse(bad)
+
+
+def _corpus(root, task, demos_per_home):
+    import json
+
+    for h, demos in enumerate(demos_per_home):
+        for i in range(demos):
+            t = root / "dataset" / task / home_name(h) / ENV / f"{task}_{i:03d}"
+            t.mkdir(parents=True)
+            for name in (layout.LABELS, layout.VIDEO, layout.DEPTH):  # what discover() counts as usable
+                (t / name).write_text("{}")
+            (t / "metadata.json").write_text(json.dumps({"simulator": {"task": task, "home": h}}))
+    return root
+
+
+def test_a_points_dataset_links_the_first_demos_of_its_homes_and_nothing_of_another_point(tmp_path):
+    corpus = _corpus(tmp_path / "corpus", "drawer_open", [4, 2, 2, 1])
+    out = tmp_path / "point"
+    root = subset(corpus, out, "drawer_open", Point(3, 2))
+    found = sorted(t.key(root).home + "/" + t.folder.name for t, _ in discover(DataConfig(root=str(root))))
+    assert found == ["Home0/drawer_open_000", "Home0/drawer_open_001", "Home1/drawer_open_000",
+                     "Home1/drawer_open_001", "Home2/drawer_open_000", "Home2/drawer_open_001"]  # fmt: skip
+    assert [h["home"] for h in of_dataset(root)["sim_homes"]] == [0, 1, 2]  # provenance reads through the links
+    root = subset(corpus, out, "drawer_open", Point(1, 3))  # the same folder, another point: rebuilt
+    found = sorted(t.folder.name for t, _ in discover(DataConfig(root=str(root))))
+    assert found == ["drawer_open_000", "drawer_open_001", "drawer_open_002"]
+    assert [h["home"] for h in of_dataset(root)["sim_homes"]] == [0]
+    with pytest.raises(ValueError, match="needs 2"):
+        subset(corpus, out, "drawer_open", Point(4, 2))  # home 3 has one demonstration
+
+
+def test_the_table_gives_each_point_its_rate_both_intervals_and_costs():
+    zero = {"successes": 31, "episodes": 50, "success_rate": 0.62, "wilson95": [0.4818, 0.7399],
+            "homes_bootstrap95": [0.4, 0.8]}  # fmt: skip
+    row = {"point": "20x2", "demos": 40, "zero_shot": zero, "record_seconds": 612.4, "train_seconds": 420.0,
+           "eval_seconds": 180.2}  # fmt: skip
+    assert (
+        scaling_table([row]).splitlines()[-1] == "| 20x2 | 40 | 31/50 = 62 % | [48, 74] | [40, 80] | 612 | 420 | 180 |"
+    )
