@@ -140,9 +140,10 @@ def _worker_init() -> None:
     torch.set_num_threads(1)  # one core per home: the workers are the parallelism
 
 
-def record_homes(out: Path, task: str, homes: list[int], demos: int, size: tuple[int, int] = (640, 480),
+def record_homes(out: Path, task: str, homes: list[int], demos: int | dict[int, int], size: tuple[int, int] = (640, 480),
                  shadows: bool = True, workers: int = 0, progress: bool = True) -> dict:  # fmt: skip
-    """Every home of ``homes`` complete and checked (those already so are skipped); returns the summary."""
+    """Every home of ``homes`` complete and checked (those already so are skipped); returns the summary.
+    ``demos``: per home, or one count for all; the homes with the most demonstrations start first."""
     from sim import homes as sim_homes
     from sim import tasks
     from stick_data.atomic import write_bytes_atomic
@@ -151,10 +152,11 @@ def record_homes(out: Path, task: str, homes: list[int], demos: int, size: tuple
     sim_homes.refuse_eval_homes(homes)
     if task not in tasks.names():
         raise ValueError(f"unknown task {task!r}; available: {', '.join(tasks.names())}")
-    if demos < 1 or not homes:
+    wanted = demos if isinstance(demos, dict) else dict.fromkeys(homes, demos)
+    if not homes or min(wanted.get(h, 0) for h in homes) < 1:
         raise ValueError("need at least one home and one demo per home")
     t0 = time.perf_counter()
-    jobs = [HomeJob(task, h, demos, out, size, shadows) for h in homes]
+    jobs = sorted((HomeJob(task, h, wanted[h], out, size, shadows) for h in homes), key=lambda j: -j.demos)
     expected = {j.home: recipe(j) for j in jobs}
     skipped = [j.home for j in jobs if is_done(j, expected[j.home])]
     todo = [j for j in jobs if j.home not in skipped]
@@ -197,7 +199,8 @@ def record_homes(out: Path, task: str, homes: list[int], demos: int, size: tuple
     wall = time.perf_counter() - t0
     per_home = [r["seconds"] for r in done.values()]
     summary = {
-        "task": task, "homes": len(homes), "first_home": homes[0], "demos_per_home": demos,
+        "task": task, "homes": len(homes), "first_home": homes[0],
+        "demos_per_home": demos if isinstance(demos, int) else {str(h): wanted[h] for h in homes},
         "done_now": sorted(done), "skipped": skipped, "failed": errors, "workers": workers,
         "demos": sum(r["demos"] for r in done.values()), "frames": sum(r["frames"] for r in done.values()),
         "wall_seconds": round(wall, 1),

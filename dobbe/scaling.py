@@ -59,9 +59,7 @@ def record_corpus(corpus: Path, task: str, points: list[Point], workers: int = 0
     """Every home's demonstrations for ``points``, recorded (or found) in ``corpus``; the worker seconds one
     demonstration took to record, convert and check, averaged over the homes whose last run recorded some."""
     need = demos_needed(points)
-    for demos in sorted(set(need.values()), reverse=True):
-        homes = [h for h, d in need.items() if d == demos]
-        record_homes(corpus, task, homes, demos, workers=workers)
+    record_homes(corpus, task, sorted(need), need, workers=workers)
     records = [json.loads(record_path(corpus, h).read_text()) for h in need]
     recorded = [(r["seconds"], r["recorded_now"]) for r in records if r["recorded_now"]]
     return sum(s for s, _ in recorded) / sum(n for _, n in recorded) if recorded else 0.0

@@ -75,3 +75,10 @@ def test_the_command_prints_the_summary_with_time_per_home(tmp_path, capsys):
     summary = json.loads(lines[-1])
     assert summary["done_now"] == [5] and summary["seconds_per_home"] > 0
     assert "s per home" in lines[-2] and json.loads((out / "summary.json").read_text()) == summary
+
+
+def test_homes_may_each_take_their_own_number_of_demos(tmp_path):
+    out = tmp_path / "corpus"
+    summary = record_homes(out, "drawer_open", [5, 6], {5: 2, 6: 1}, **SMALL)
+    assert summary["done_now"] == [5, 6] and summary["demos"] == 3 and summary["demos_per_home"] == {"5": 2, "6": 1}
+    assert [json.loads(record_path(out, h).read_text())["demos"] for h in (5, 6)] == [2, 1]

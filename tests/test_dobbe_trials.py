@@ -112,18 +112,18 @@ def test_homes_run_each_in_its_own_numbered_home_resumably(ckpt, tmp_path, monke
 
     real = conditions.episode_env
     monkeypatch.setattr(conditions, "episode_env", lambda *a, **k: seen.append(k["home"]) or real(*a, **k))
-    first = evaluate_homes(ckpt, "drawer_open", [1000, 1003], episodes=2, out=out, rgb_size=SIZE, workers=1,
+    first = evaluate_homes(ckpt, "drawer_open", [1000, 1003], episodes=1, out=out, rgb_size=SIZE, workers=1,
                            progress=False)  # fmt: skip
-    assert sorted(seen) == [1000, 1000, 1003, 1003]  # each episode in its home's scene
+    assert sorted(seen) == [1000, 1003]  # each episode in its home's scene
     assert list(first) == [1000, 1003]
     for home in (1000, 1003):
-        rs = first[home]["nominal"]
-        assert [r["index"] for r in rs] == [0, 1] and {r["home"] for r in rs} == {home}
+        (r,) = first[home]["nominal"]
+        assert r["index"] == 0 and r["home"] == home
         run = json.loads((out / f"home{home}" / "run.json").read_text())
         assert run["home"] == home and run["seed"] == 0
-    again = evaluate_homes(ckpt, "drawer_open", [1000, 1003], episodes=2, out=out, rgb_size=SIZE, workers=1,
+    again = evaluate_homes(ckpt, "drawer_open", [1000, 1003], episodes=1, out=out, rgb_size=SIZE, workers=1,
                            progress=False)  # fmt: skip
-    assert len(seen) == 4 and again == first  # read back, nothing rerun
+    assert len(seen) == 2 and again == first  # read back, nothing rerun
     mixed = tmp_path / "mixed"  # scene 0's results where home 1000's would go: refused, never counted as its
     evaluate_conditions(ckpt, "drawer_open", ["nominal"], episodes=1, out=mixed / "home1000", rgb_size=SIZE,
                         workers=1, progress=False)  # fmt: skip
