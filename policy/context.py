@@ -73,6 +73,25 @@ def set_rng_state(state: dict) -> None:
     np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
 
 
+def model_inputs(batch: dict, pre: PreprocessConfig, augment: TrainAugment | None):
+    """The network's inputs for a batch: ``(B, 3, S, S)`` images and ``(B, 16)`` depth features, or with one
+    more leading dimension for samples that hold a history of frames (``(B, H, ...)``)."""
+    rgb = batch["rgb"]
+    history = rgb.shape[:2] if rgb.ndim == 5 else None
+    if augment is not None:
+        image = augment(rgb)
+    else:
+        image = preprocess_rgb(rgb.flatten(0, 1) if history else rgb, pre)
+        image = image.view(*history, *image.shape[1:]) if history else image
+    if not pre.use_depth:
+        return image, None
+    depth = batch["depth"]
+    if augment is not None and augment.aug.uses_depth_ops:
+        depth = augment.depth(depth)
+    depth16 = preprocess_depth(depth.flatten(0, 1) if history else depth)
+    return image, depth16.view(*history, -1) if history else depth16
+
+
 @dataclass
 class TrainContext:
     """What a policy kind's ``fit`` works with: the data, the network and how checkpoints are written."""
@@ -99,22 +118,7 @@ class TrainContext:
             yield {k: v.to(self.device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
 
     def inputs(self, batch: dict, augment: TrainAugment | None):
-        """The network's inputs for a batch: ``(B, 3, S, S)`` images and ``(B, 16)`` depth features, or with one
-        more leading dimension for samples that hold a history of frames (``(B, H, ...)``)."""
-        rgb = batch["rgb"]
-        history = rgb.shape[:2] if rgb.ndim == 5 else None
-        if augment is not None:
-            image = augment(rgb)
-        else:
-            image = preprocess_rgb(rgb.flatten(0, 1) if history else rgb, self.pre)
-            image = image.view(*history, *image.shape[1:]) if history else image
-        if not self.pre.use_depth:
-            return image, None
-        depth = batch["depth"]
-        if augment is not None and augment.aug.uses_depth_ops:
-            depth = augment.depth(depth)
-        depth16 = preprocess_depth(depth.flatten(0, 1) if history else depth)
-        return image, depth16.view(*history, -1) if history else depth16
+        return model_inputs(batch, self.pre, augment)
 
     def save(self, name: str, **extra) -> Path:
         """``out/name``: the shared fields, the kind's own payload and ``extra`` (epoch, optimizer, ...)."""

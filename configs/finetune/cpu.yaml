@@ -3,7 +3,7 @@
 # policy/config.py (the paper's recipe); this preset lists only what differs.
 defaults:
   - finetune_schema
-  - augment: paper   # paper | another_day (configs/finetune/augment/)
+  - augment: another_day  # another_day (best measured on another day, docs/results.md) | paper (configs/finetune/augment/)
   - method: bc        # bc | chunk | vinn (policy/policies/); method.k=3 sets a kind's own option
   - _self_
 
