@@ -394,6 +394,8 @@ def _write_meta(out: Path, o: ExportOptions, rows: list[dict], tasks: list[str],
         "data_path": lerobot.DATA_PATH,
         "video_path": lerobot.VIDEO_PATH,
         "features": features(o.fps, o.depth),
+        # What an action row means, which no LeRobot key says: the motion over this many exported frames.
+        "stick/action_steps": o.action_steps,
     }
     meta = out / "meta"
     (meta / "episodes" / "chunk-000").mkdir(parents=True, exist_ok=True)

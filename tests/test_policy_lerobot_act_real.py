@@ -33,7 +33,9 @@ def test_lerobot_act_trains_on_an_export_and_acts_through_policy_load(act, sim_d
     assert cli.main(["export-lerobot", str(sim_dataset), "--out", str(out), "--repo-id", REPO_ID,
                      "--action-steps", str(STRIDE), "--quiet"]) == 0  # fmt: skip
     root = out / REPO_ID
-    train_episodes = json.loads((root / "meta/info.json").read_text())["splits"]["train"].split(":")
+    info = json.loads((root / "meta/info.json").read_text())
+    assert info["stick/action_steps"] == STRIDE  # what an action row spans, written where the export's reader finds it
+    train_episodes = info["splits"]["train"].split(":")
     episodes = list(range(int(train_episodes[0]), int(train_episodes[1])))
     env = os.environ | {"HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "HF_HOME": str(tmp_path / "hf"),
                         "OMP_NUM_THREADS": "1"}  # fmt: skip

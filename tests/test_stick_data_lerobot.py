@@ -49,6 +49,7 @@ def test_info_json(exported, meta, sim_dataset):
     assert info["chunks_size"] == 1000 and info["splits"] == {"train": "0:2", "val": "2:3"}
     lengths = [len(t.labels()[1]) for t in trajectories_in_export_order(sim_dataset)]
     assert info["total_episodes"] == 3 and info["total_frames"] == sum(lengths) and info["total_tasks"] == 1
+    assert info["stick/action_steps"] == 1  # the export's --action-steps (its default)
     ft = info["features"]
     assert ft["observation.state"] == {
         "dtype": "float32",
