@@ -1,4 +1,5 @@
-"""Shared test helpers: synthetic recordings and archive surgery for bad-input cases."""
+"""Shared test helpers: synthetic recordings and archive surgery for bad-input cases; the robot-server tests'
+simulated Stretch (``kin``, ``env``: module-scoped, a test module may define its own)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import pytest
 from stick_data_sim import sim_dataset  # noqa: F401  session fixture of the stick_data export/import/view/check tests
 
 import sim  # noqa: F401  first: chooses MuJoCo's offscreen GL backend before any test imports mujoco
+from robot_server.kinematics import StretchKinematics
+from sim.robot_env import StretchEnv
 from stick_data import synthetic
 from stick_data.convert import ConvertOptions
 
@@ -44,3 +47,15 @@ def options(out: Path, **kw) -> ConvertOptions:
 @pytest.fixture(scope="session")
 def landscape_recording(tmp_path_factory) -> synthetic.SyntheticRecording:
     return make(tmp_path_factory.mktemp("rec") / "land.r3d", seed=11)
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return StretchKinematics()
+
+
+@pytest.fixture(scope="module")
+def env():
+    """One drawer_open scene at 160x120 for a module's tests (each resets it to the start it needs)."""
+    with StretchEnv("drawer_open", seed=0, rgb_size=(160, 120)) as e:
+        yield e

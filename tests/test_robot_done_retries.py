@@ -10,27 +10,14 @@ import numpy as np
 import pytest
 
 from robot_server.cameras.sim import SimCamera
-from robot_server.kinematics import StretchKinematics
 from robot_server.loop import ControlLoop
 from robot_server.planner import MotionPlanner
 from robot_server.robots.sim import SimRobot
 from robot_server.runner import assemble_session, run_one, stop_on_done, summarize
 from robot_server.safety import SafetyConfig
-from sim.robot_env import StretchEnv
 from stick_data import pose
 
 P = pose.axis_change_matrix(pose.ACTION_AXIS_CHANGE)
-
-
-@pytest.fixture(scope="module")
-def kin():
-    return StretchKinematics()
-
-
-@pytest.fixture(scope="module")
-def env():
-    with StretchEnv("drawer_open", seed=0, rgb_size=(160, 120)) as e:
-        yield e
 
 
 def forward(metres: float = 0.02) -> np.ndarray:

@@ -16,7 +16,6 @@ from hardware.stretch import StretchJointState
 from robot_server.cameras.sim import SimCamera
 from robot_server.episode_log import EpisodeRecorder
 from robot_server.interfaces import CameraFrame, CameraLost
-from robot_server.kinematics import StretchKinematics
 from robot_server.loop import ControlLoop, PolicyUnavailable
 from robot_server.planner import MotionPlanner
 from robot_server.robots.sim import SimRobot
@@ -28,17 +27,6 @@ from stick_data import pose
 from stick_data.r3d import R3DReader
 
 P = pose.axis_change_matrix(pose.ACTION_AXIS_CHANGE)  # the camera link is the portrait-file frame
-
-
-@pytest.fixture(scope="module")
-def kin():
-    return StretchKinematics()
-
-
-@pytest.fixture(scope="module")
-def env():
-    with StretchEnv("drawer_open", seed=0, rgb_size=(160, 120)) as e:
-        yield e
 
 
 class ScriptedPolicy:
