@@ -130,6 +130,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="policy-train overrides on the cpu config (default: augment=another_day)")  # fmt: skip
     z.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     z.add_argument("--results", type=Path, default=RESULTS, help="the results file to write the table into")
+    z.add_argument("--size", default="640x480", help="camera RGB size, recorded and evaluated (default 640x480)")
+    z.add_argument("--no-shadows", action="store_true", help="record without shadows (faster; evaluation keeps them)")
     args = p.parse_args(argv)
 
     if args.command == "homes":
@@ -195,7 +197,8 @@ def _zero_shot(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         rows = scaling(args.task, corpus, out, points, eval_homes, args.episodes,
-                       ANOTHER_DAY if args.train is None else args.train, args.workers)  # fmt: skip
+                       ANOTHER_DAY if args.train is None else args.train, args.workers, parse_size(args.size),
+                       not args.no_shadows)  # fmt: skip
     except ValueError as e:
         print(f"dobbe zero-shot: {e}", file=sys.stderr)
         return 2

@@ -55,11 +55,12 @@ def demos_needed(points: list[Point]) -> dict[int, int]:
     return need
 
 
-def record_corpus(corpus: Path, task: str, points: list[Point], workers: int = 0) -> float:
+def record_corpus(corpus: Path, task: str, points: list[Point], workers: int = 0, size: tuple[int, int] = (640, 480),
+                  shadows: bool = True) -> float:  # fmt: skip
     """Every home's demonstrations for ``points``, recorded (or found) in ``corpus``; the worker seconds one
     demonstration took to record, convert and check, averaged over the homes whose last run recorded some."""
     need = demos_needed(points)
-    record_homes(corpus, task, sorted(need), need, workers=workers)
+    record_homes(corpus, task, sorted(need), need, size=size, shadows=shadows, workers=workers)
     records = [json.loads(record_path(corpus, h).read_text()) for h in need]
     recorded = [(r["seconds"], r["recorded_now"]) for r in records if r["recorded_now"]]
     return sum(s for s, _ in recorded) / sum(n for _, n in recorded) if recorded else 0.0
@@ -95,14 +96,15 @@ def subset(corpus: Path, out: Path, task: str, point: Point) -> Path:
 
 
 def run_point(corpus: Path, out: Path, task: str, point: Point, eval_homes: list[int], episodes: int,
-              overrides: list[str], seconds_per_demo: float, workers: int = 0) -> dict:  # fmt: skip
+              overrides: list[str], seconds_per_demo: float, workers: int = 0,
+              size: tuple[int, int] = (640, 480)) -> dict:  # fmt: skip
     """Train the point's policy (or reuse it) and evaluate it zero-shot in ``eval_homes``; its row."""
     folder = out / point.label
     dataset = subset(corpus, folder, task, point)
     trained = _train_once(dataset, folder / "policy", overrides, Stages())
     t0 = time.perf_counter()
     results = evaluate_homes(folder / "policy" / "best.pt", task, eval_homes, episodes=episodes,
-                             out=folder / "zero_shot", workers=workers)  # fmt: skip
+                             out=folder / "zero_shot", rgb_size=size, workers=workers)  # fmt: skip
     report = homes_summary(folder / "policy" / "best.pt", task, results, time.perf_counter() - t0)
     demos = point.homes * point.demos_per_home
     return {"point": point.label, "homes": point.homes, "demos_per_home": point.demos_per_home,
@@ -112,15 +114,17 @@ def run_point(corpus: Path, out: Path, task: str, point: Point, eval_homes: list
 
 
 def scaling(task: str, corpus: Path, out: Path, points: list[Point], eval_homes: list[int], episodes: int,
-            overrides: list[str], workers: int = 0) -> list[dict]:  # fmt: skip
-    """Every point's row (``run_point``), the corpus recorded first; each row also lands in ``out/rows.json``."""
+            overrides: list[str], workers: int = 0, size: tuple[int, int] = (640, 480),
+            shadows: bool = True) -> list[dict]:  # fmt: skip
+    """Every point's row (``run_point``), the corpus recorded first (at the camera ``size`` the held-out homes are
+    then seen at); each row also lands in ``out/rows.json``."""
     from sim.homes import refuse_eval_homes
 
     refuse_eval_homes(range(max(p.homes for p in points)))
-    per_demo = record_corpus(corpus, task, points, workers)
+    per_demo = record_corpus(corpus, task, points, workers, size, shadows)
     rows = []
     for p in points:
-        rows.append(run_point(corpus, out, task, p, eval_homes, episodes, overrides, per_demo, workers))
+        rows.append(run_point(corpus, out, task, p, eval_homes, episodes, overrides, per_demo, workers, size))
         (out / "rows.json").write_text(json.dumps(rows, indent=1))
     return rows
 

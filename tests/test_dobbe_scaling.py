@@ -7,6 +7,7 @@ import pytest
 
 from dobbe.homes import ENV, home_name
 from dobbe.scaling import Point, demos_needed, scaling_table, subset
+from policy import checkpoint
 from policy.data import DataConfig, discover
 from policy.provenance import of_dataset
 from stick_data import trajectory as layout
@@ -60,3 +61,26 @@ def test_the_table_gives_each_point_its_rate_both_intervals_and_costs():
     assert (
         scaling_table([row]).splitlines()[-1] == "| 20x2 | 40 | 31/50 = 62 % | [48, 74] | [40, 80] | 612 | 420 | 180 |"
     )
+
+
+@pytest.mark.slow
+def test_zero_shot_records_trains_and_scores_each_point_and_writes_its_table(tmp_path, capsys):
+    """The whole command at a toy size: two points from one corpus, each trained and scored in a held-out home."""
+    import json
+
+    from dobbe.cli import main as dobbe
+
+    results = tmp_path / "results.md"
+    code = dobbe(["zero-shot", "--task", "drawer_open", "--points", "1x2", "2x1", "--eval-homes", "1000",
+                  "--episodes", "1", "--corpus", str(tmp_path / "corpus"), "--out", str(tmp_path / "out"),
+                  "--train", "train.epochs=1", "--size", "160x120", "--no-shadows", "--workers", "1",
+                  "--results", str(results)])  # fmt: skip
+    assert code == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["rows"]
+    assert [(r["point"], r["demos"]) for r in rows] == [("1x2", 2), ("2x1", 2)]
+    assert all(r["zero_shot"]["episodes"] == 1 and r["train_seconds"] > 0 and r["record_seconds"] > 0 for r in rows)
+    prov = [
+        checkpoint.read(tmp_path / "out" / p / "policy" / "best.pt")["provenance"]["sim_homes"] for p in ("1x2", "2x1")
+    ]
+    assert [[h["home"] for h in homes] for homes in prov] == [[0], [0, 1]]  # each point taught in its homes only
+    assert "| 2x1 | 2 |" in results.read_text()
