@@ -51,8 +51,7 @@ TRAINED = "trained.json"  # beside best.pt: what it was trained from, so a rerun
 
 def _train_once(dataset: Path, policy_dir: Path, overrides: list[str], stages: Stages) -> dict:
     """Train, or reuse the policy in ``policy_dir`` when it was trained from the same dataset and overrides."""
-    recipe = {"dataset": str(dataset.resolve()), "overrides": list(overrides),
-              "dataset_mtime": max((f.stat().st_mtime for f in dataset.rglob("labels.json")), default=0.0)}  # fmt: skip
+    recipe = {"dataset": str(dataset.resolve()), "overrides": list(overrides), "dataset_mtime": _labels_mtime(dataset)}
     marker = policy_dir / TRAINED
     if marker.is_file() and (policy_dir / "best.pt").is_file():
         done = json.loads(marker.read_text())
@@ -63,6 +62,16 @@ def _train_once(dataset: Path, policy_dir: Path, overrides: list[str], stages: S
     summary = {"seconds": trained.get("seconds", 0.0), "best_val_loss": trained.get("best_val_loss")}
     write_bytes_atomic(marker, json.dumps({"recipe": recipe, "summary": summary}).encode())
     return summary
+
+
+def _labels_mtime(dataset: Path) -> float:
+    """The newest ``labels.json`` under ``dataset``, through links too (a point of ``dobbe zero-shot`` is a folder
+    of links into its corpus, and a re-recorded corpus must not leave a policy trained on the old one reused)."""
+    newest = 0.0
+    for folder, _, files in os.walk(dataset, followlinks=True):
+        if "labels.json" in files:
+            newest = max(newest, (Path(folder) / "labels.json").stat().st_mtime)
+    return newest
 
 
 def _cells(checkpoint: Path, opts: DemoOptions, evaluation: Evaluation, out: Path) -> dict[str, dict]:

@@ -84,3 +84,16 @@ def test_zero_shot_records_trains_and_scores_each_point_and_writes_its_table(tmp
     ]
     assert [[h["home"] for h in homes] for homes in prov] == [[0], [0, 1]]  # each point taught in its homes only
     assert "| 2x1 | 2 |" in results.read_text()
+
+
+def test_a_policy_is_reused_only_while_the_corpus_behind_the_links_is_unchanged(tmp_path):
+    import os
+
+    from dobbe.experiments import _labels_mtime
+
+    corpus = _corpus(tmp_path / "corpus", "drawer_open", [2])
+    root = subset(corpus, tmp_path / "point", "drawer_open", Point(1, 2))
+    labels = corpus / "dataset" / "drawer_open" / "Home0" / ENV / "drawer_open_001" / layout.LABELS
+    assert _labels_mtime(root) == labels.stat().st_mtime > 0  # read through the links
+    os.utime(labels, (labels.stat().st_atime, labels.stat().st_mtime + 100))  # the corpus re-recorded
+    assert _labels_mtime(root) == labels.stat().st_mtime
