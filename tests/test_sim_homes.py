@@ -193,7 +193,9 @@ def test_every_family_is_solvable_and_reachable_in_homes(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", FAMILIES)
 def test_many_homes_are_solvable_and_reachable(name):
-    failed = [(h, i) for h in range(40) for i in (0, 12, 24) if not _stick_solves(name, h, i)[0]]
+    """The first 40 training homes, and the held-out homes the zero-shot tables score in (docs/results.md)."""
+    numbers = [*range(40), *homes.EVAL_HOMES[:5]]
+    failed = [(h, i) for h in numbers for i in (0, 12, 24) if not _stick_solves(name, h, i)[0]]
     assert failed == []
-    blocked = {h: robot_collisions(name, h) for h in range(40)}
+    blocked = {h: robot_collisions(name, h) for h in numbers}
     assert {h: c for h, c in blocked.items() if c} == {}
