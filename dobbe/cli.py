@@ -195,15 +195,15 @@ def _zero_shot(args: argparse.Namespace) -> int:
         corpus = args.corpus or Path("runs/homes") / args.task
         out = args.out or Path("runs/zero_shot") / args.task
         out.mkdir(parents=True, exist_ok=True)
+        overrides = ANOTHER_DAY if args.train is None else args.train
         t0 = time.perf_counter()
-        rows = scaling(args.task, corpus, out, points, eval_homes, args.episodes,
-                       ANOTHER_DAY if args.train is None else args.train, args.workers, parse_size(args.size),
-                       not args.no_shadows)  # fmt: skip
+        rows = scaling(args.task, corpus, out, points, eval_homes, args.episodes, overrides, args.workers,
+                       parse_size(args.size), not args.no_shadows)  # fmt: skip
     except ValueError as e:
         print(f"dobbe zero-shot: {e}", file=sys.stderr)
         return 2
     body = (f"`dobbe zero-shot --task {args.task}`: BC (`cpu` config, overrides "
-            f"`{' '.join(ANOTHER_DAY if args.train is None else args.train) or 'none'}`) taught in homes 0..H-1 "
+            f"`{' '.join(overrides) or 'none'}`) taught in homes 0..H-1 "
             f"(H x D demonstrations), scored in held-out homes {args.eval_homes} ({args.episodes} episodes each, "
             "nominal). Intervals: Wilson over episodes, and a percentile bootstrap that resamples whole homes "
             "(episodes in one home are not independent). Record: worker seconds for the point's demonstrations; "
@@ -336,8 +336,6 @@ def parse_homes(text: str) -> list[int]:
 
 
 def _eval_homes(args: argparse.Namespace) -> int:
-    import time
-
     from policy.provenance import recorded_homes
     from sim import conditions
 
