@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from stick_data.atomic import write_bytes_atomic
+from stick_data.trajectory import LABELS, files_named
 
 from .demo import DemoOptions, Stages, build_dataset, encoder_overrides, record_demos, train_policy
 from .evaluation import evaluate
@@ -67,11 +68,7 @@ def _train_once(dataset: Path, policy_dir: Path, overrides: list[str], stages: S
 def _labels_mtime(dataset: Path) -> float:
     """The newest ``labels.json`` under ``dataset``, through links too (a point of ``dobbe zero-shot`` is a folder
     of links into its corpus, and a re-recorded corpus must not leave a policy trained on the old one reused)."""
-    newest = 0.0
-    for folder, _, files in os.walk(dataset, followlinks=True):
-        if "labels.json" in files:
-            newest = max(newest, (Path(folder) / "labels.json").stat().st_mtime)
-    return newest
+    return max((f.stat().st_mtime for f in files_named(dataset, LABELS)), default=0.0)
 
 
 def _cells(checkpoint: Path, opts: DemoOptions, evaluation: Evaluation, out: Path) -> dict[str, dict]:

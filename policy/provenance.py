@@ -10,7 +10,7 @@ import json
 import os
 from pathlib import Path
 
-METADATA = "metadata.json"
+from stick_data.trajectory import METADATA, files_named
 
 
 def of_dataset(root: str | Path | list) -> dict:
@@ -19,7 +19,7 @@ def of_dataset(root: str | Path | list) -> dict:
     are followed: a corpus subset is often one."""
     roots = [root] if isinstance(root, str | os.PathLike) else list(root)
     found: dict[str, set] = {"seed": set(), "home": set()}
-    for f in (f for r in roots for f in _metadata_files(Path(r))):
+    for f in (f for r in roots for f in files_named(r, METADATA)):
         try:
             sim = json.loads(f.read_text()).get("simulator")
         except (OSError, ValueError):
@@ -30,12 +30,6 @@ def of_dataset(root: str | Path | list) -> dict:
     return {"dataset": str(root) if len(roots) == 1 else [str(r) for r in roots],
             "sim_scenes": [{"task": t, "seed": s} for t, s in sorted(found["seed"])],
             "sim_homes": [{"task": t, "home": h} for t, h in sorted(found["home"])]}  # fmt: skip
-
-
-def _metadata_files(root: Path):
-    for folder, _, files in os.walk(root, followlinks=True):
-        if METADATA in files:
-            yield Path(folder) / METADATA
 
 
 def _provenance(payload: dict) -> dict:

@@ -171,3 +171,11 @@ def find_trajectories(root: str | os.PathLike, include_incomplete: bool = False)
         if include_incomplete or t.completed:
             found.append(t)
     return found
+
+
+def files_named(root: str | os.PathLike, name: str):
+    """Every file called ``name`` below ``root``, through symbolic links too (a corpus subset is often a folder
+    of links into the corpus, which ``Path.rglob`` would not enter)."""
+    for folder, _, files in os.walk(root, followlinks=True):
+        if name in files:
+            yield Path(folder) / name
