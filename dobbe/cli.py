@@ -336,7 +336,7 @@ def parse_homes(text: str) -> list[int]:
 
 
 def _eval_homes(args: argparse.Namespace) -> int:
-    from policy.provenance import recorded_homes
+    from policy.provenance import recorded_seen_homes
     from sim import conditions
 
     from .trials import STARTS, evaluate_homes, homes_summary, homes_table
@@ -347,10 +347,10 @@ def _eval_homes(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"dobbe eval: {e}", file=sys.stderr)
         return 2
-    taught = set(recorded_homes(args.checkpoint, args.task)) & set(homes)
-    if taught:
-        print(f"dobbe eval: note: home(s) {sorted(taught)} are among the policy's training homes: not zero-shot there",
-              file=sys.stderr)  # fmt: skip
+    for source, seen in recorded_seen_homes(args.checkpoint).items():
+        if set(seen) & set(homes):
+            print(f"dobbe eval: note: home(s) {sorted(set(seen) & set(homes))} are among the policy's {source}' "
+                  "homes: not zero-shot there", file=sys.stderr)  # fmt: skip
     t0 = time.perf_counter()
     results = evaluate_homes(args.checkpoint, args.task, homes, cells, args.episodes or STARTS, args.out,
                              rgb_size=parse_size(args.size), backend=args.backend, workers=args.workers,

@@ -95,6 +95,19 @@ def subset(corpus: Path, out: Path, task: str, point: Point) -> Path:
     return root
 
 
+def refuse_seen(checkpoint_path: Path, eval_homes: list[int]) -> None:
+    """ValueError when a held-out home went into the policy: its demonstrations or its encoder's pretraining
+    frames (``policy.provenance.seen_homes``). A score there would not be zero-shot."""
+    from policy import checkpoint
+    from policy.provenance import seen_homes
+
+    for source, homes in seen_homes(checkpoint.read(checkpoint_path)).items():
+        overlap = sorted(set(homes) & set(eval_homes))
+        if overlap:
+            raise ValueError(f"{checkpoint_path}: held-out home(s) {overlap} are among its {source}' homes: "
+                             "a score there is not zero-shot")  # fmt: skip
+
+
 def run_point(corpus: Path, out: Path, task: str, point: Point, eval_homes: list[int], episodes: int,
               overrides: list[str], seconds_per_demo: float, workers: int = 0,
               size: tuple[int, int] = (640, 480)) -> dict:  # fmt: skip
@@ -102,6 +115,7 @@ def run_point(corpus: Path, out: Path, task: str, point: Point, eval_homes: list
     folder = out / point.label
     dataset = subset(corpus, folder, task, point)
     trained = _train_once(dataset, folder / "policy", overrides, Stages())
+    refuse_seen(folder / "policy" / "best.pt", eval_homes)
     t0 = time.perf_counter()
     results = evaluate_homes(folder / "policy" / "best.pt", task, eval_homes, episodes=episodes,
                              out=folder / "zero_shot", rgb_size=size, workers=workers)  # fmt: skip

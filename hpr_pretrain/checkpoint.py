@@ -8,7 +8,11 @@ dicts only, so ``torch.load(path, weights_only=True)`` reads it. Written atomica
 
 ``hpr_encoder.pt``: the original HPR layout ``{"model": {"model.conv1.weight", ...}}`` (torchvision
 ResNet keys behind ``model.``, no ``fc``) that ``policy.loading.load_encoder_weights`` and the
-original Dobb-E code load, plus a small ``"info"`` dict (arch, steps, k-NN numbers).
+original Dobb-E code load, plus a small ``"info"`` dict (arch, steps, k-NN numbers) and, under
+``info["provenance"]``, the simulated scenes and numbered homes of the frames it saw (``policy.provenance``),
+so that a zero-shot score never counts a home the encoder was pretrained in. It is left out when the
+pretraining data can no longer be read (an export of an old checkpoint whose corpus is gone): unknown, not
+"none".
 
     python -m hpr_pretrain.checkpoint runs/hpr/epoch_0010.pt hpr_epoch10.pt   # export any checkpoint
 """
@@ -22,6 +26,7 @@ from pathlib import Path
 
 import torch
 
+from policy.provenance import of_dataset
 from stick_data.atomic import torch_save_atomic
 
 from .config import PretrainConfig
@@ -70,6 +75,9 @@ def export_encoder(path: str | os.PathLike, model: MoCoV3 | dict, cfg: PretrainC
     state = {k: v.detach().cpu() for k, v in tensors.items()}
     meta = {"arch": cfg.model.arch, "image_size": cfg.image_size, "source": FORMAT}
     meta.update({k: v for k, v in (info or {}).items() if isinstance(v, str | int | float | bool | type(None))})
+    roots = list(cfg.data.roots)
+    if roots and all(Path(r).is_dir() for r in roots):
+        meta["provenance"] = of_dataset(roots)
     return torch_save_atomic(path, {"model": state, "info": meta})
 
 

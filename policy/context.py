@@ -107,6 +107,7 @@ class TrainContext:
     device: torch.device
     out: Path
     t_start: float
+    encoder_provenance: dict | None = None  # provenance.of_encoder of the pretrained weights, when there are
 
     def loader(self, dataset: StickDataset, shuffle: bool, drop_last: bool = False) -> DataLoader:
         tcfg = self.cfg["train"]
@@ -131,10 +132,15 @@ class TrainContext:
             "axis_change": self.axis,
             "gripper_threshold": float(self.cfg["gripper_threshold"]),
             "code_version": CODE_VERSION,
-            "provenance": provenance.of_dataset(self.cfg["data"]["root"]),  # e.g. the simulated scene of the demos
+            "provenance": self.provenance(),
             "augmentation": AugmentConfig.from_dict(self.cfg.get("augment")).another_day(),
             **extra,
         })  # fmt: skip
+
+    def provenance(self) -> dict:
+        """Where the demonstrations (e.g. the simulated scene) and the pretrained encoder's frames came from."""
+        found = provenance.of_dataset(self.cfg["data"]["root"])
+        return {**found, "encoder": self.encoder_provenance} if self.encoder_provenance else found
 
     def summarize(self, **fields) -> dict:
         summary = {"out_dir": str(self.out), **fields, "seconds": time.perf_counter() - self.t_start}

@@ -107,14 +107,16 @@ def _strip(key: str, prefixes: tuple[str, ...] = _PREFIXES) -> tuple[str, str]:
         start += len(p)
 
 
-def load_encoder_weights(encoder: nn.Module, path_or_state_dict: Source, trust: bool = False) -> LoadReport:
+def load_encoder_weights(encoder: nn.Module, path_or_state_dict: Source, trust: bool = False,
+                         source: str | None = None) -> LoadReport:  # fmt: skip
     """Copy matching tensors into ``encoder`` and report missing / unexpected / ignored keys by name.
 
     Raises ValueError (naming the source) when no key matches, when a matched key has the wrong shape, or when
-    two file keys map to the same encoder key. Missing keys are reported, not fatal: callers decide.
+    two file keys map to the same encoder key. Missing keys are reported, not fatal: callers decide. ``source``
+    names an already loaded file in the report.
     """
     if isinstance(path_or_state_dict, Mapping):
-        source, obj = "<state dict>", path_or_state_dict
+        source, obj = source or "<state dict>", path_or_state_dict
     else:
         source, obj = str(path_or_state_dict), read_checkpoint(path_or_state_dict, trust)
     src = _state_dict_of(obj, source)

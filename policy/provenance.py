@@ -2,7 +2,9 @@
 (task and home, ``sim.homes``) its dataset was recorded in, read from the trajectories' ``metadata.json``
 (``stick-data convert`` copies the recording's metadata, and the simulated Stick writes ``{"simulator": {"task",
 "seed"}}`` or ``{"simulator": {"task", "home"}}`` into it). A checkpoint stores them under ``provenance``;
-``robot-server run robot=sim`` evaluates in that scene (or one of those homes) unless told otherwise."""
+``robot-server run robot=sim`` evaluates in that scene (or one of those homes) unless told otherwise. A policy
+fine-tuned from pretrained weights also stores, under ``provenance["encoder"]``, what the encoder file says of
+its own pretraining frames (``hpr_pretrain`` writes it): a home is only unseen when neither saw it."""
 
 from __future__ import annotations
 
@@ -32,6 +34,18 @@ def of_dataset(root: str | Path | list) -> dict:
             "sim_homes": [{"task": t, "home": h} for t, h in sorted(found["home"])]}  # fmt: skip
 
 
+def of_encoder(encoder_file: dict, source: str | Path) -> dict:
+    """``{"weights": source, "sim_scenes", "sim_homes"}`` from a loaded encoder file's ``info["provenance"]``;
+    only ``{"weights": source}`` when the file does not say (the paper's HPR weights, an export whose pretraining
+    data was gone): unknown, which no check can read as "saw nothing"."""
+    info = encoder_file.get("info") if isinstance(encoder_file, dict) else None
+    prov = info.get("provenance") if isinstance(info, dict) else None
+    out: dict = {"weights": str(source)}
+    if isinstance(prov, dict):
+        out.update({key: list(prov.get(key) or []) for key in ("sim_scenes", "sim_homes")})
+    return out
+
+
 def _provenance(payload: dict) -> dict:
     prov = payload.get("provenance")
     if prov is None:  # older checkpoints: read through the dataset they name
@@ -55,6 +69,16 @@ def sim_homes(payload: dict, task: str | None = None) -> list[int]:
     return sorted({h["home"] for h in prov.get("sim_homes", []) if task is None or h["task"] in ("", task)})
 
 
+def seen_homes(payload: dict) -> dict[str, list[int]]:
+    """The numbered homes, of any task, that went into a checkpoint: ``{"demonstrations": [...], "encoder":
+    [...]}`` (the encoder's pretraining frames; empty when it was not pretrained or its file did not say). A home
+    seen in any task counts: its rooms, materials and light are the same for every task."""
+    prov = _provenance(payload)
+    encoder = prov.get("encoder") or {}
+    return {"demonstrations": sorted({h["home"] for h in prov.get("sim_homes", [])}),
+            "encoder": sorted({h["home"] for h in encoder.get("sim_homes", [])})}  # fmt: skip
+
+
 def recorded_scene(checkpoint_path: str | Path, task: str | None = None) -> int | None:
     """``sim_scene`` of a checkpoint file; None when it cannot be read or names no single scene."""
     from . import checkpoint
@@ -73,3 +97,13 @@ def recorded_homes(checkpoint_path: str | Path, task: str | None = None) -> list
         return sim_homes(checkpoint.read(checkpoint_path), task)
     except (ValueError, KeyError, TypeError):
         return []
+
+
+def recorded_seen_homes(checkpoint_path: str | Path) -> dict[str, list[int]]:
+    """``seen_homes`` of a checkpoint file; empty lists when it cannot be read."""
+    from . import checkpoint
+
+    try:
+        return seen_homes(checkpoint.read(checkpoint_path))
+    except (ValueError, KeyError, TypeError):
+        return {"demonstrations": [], "encoder": []}

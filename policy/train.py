@@ -18,15 +18,17 @@ import json
 import random
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from . import provenance
 from .config import register_configs
 from .context import TrainContext
 from .data import DataConfig, StickDataset, load_splits
-from .loading import load_encoder_weights
+from .loading import load_encoder_weights, read_checkpoint
 from .policies import kind_for
 from .preprocess import PreprocessConfig
 
@@ -52,6 +54,16 @@ def axis_change_of(dataset: StickDataset) -> str:
     return found.pop()
 
 
+def load_pretrained(encoder: torch.nn.Module, path: str) -> dict:
+    """Load pretrained weights into ``encoder`` (the report goes to stderr); what the file says of its
+    pretraining frames (``provenance.of_encoder``). The file is read once, for both."""
+    weights = read_checkpoint(path)
+    if not isinstance(weights, Mapping):
+        raise ValueError(f"{path}: expected an encoder state dict or checkpoint dict, got {type(weights).__name__}")
+    print(load_encoder_weights(encoder, weights, source=str(path)), file=sys.stderr)
+    return provenance.of_encoder(weights, path)
+
+
 def run(cfg: dict) -> dict:
     """Train (or fit) from a plain-dict config (``FinetuneConfig``'s fields); returns a summary. The Hydra
     entry point wraps it."""
@@ -71,10 +83,11 @@ def run(cfg: dict) -> dict:
                                                      image_size=pre.cache_size))  # fmt: skip
     axis = axis_change_of(train_ds)
     model = kind.build(mcfg).to(device)
-    if mcfg.get("encoder_weights"):
-        print(load_encoder_weights(model.encoder, mcfg["encoder_weights"]), file=sys.stderr)
+    encoder_provenance = (
+        load_pretrained(model.encoder, mcfg["encoder_weights"]) if mcfg.get("encoder_weights") else None
+    )
     model.set_action_stats(stats.mean, stats.std)  # the original layout keeps them in the weights too
-    ctx = TrainContext(cfg, kind, model, train_ds, val_ds, stats, pre, axis, device, out, t_start)
+    ctx = TrainContext(cfg, kind, model, train_ds, val_ds, stats, pre, axis, device, out, t_start, encoder_provenance)
     return kind.fit(ctx)
 
 

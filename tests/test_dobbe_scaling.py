@@ -97,3 +97,20 @@ def test_a_policy_is_reused_only_while_the_corpus_behind_the_links_is_unchanged(
     assert _labels_mtime(root) == labels.stat().st_mtime > 0  # read through the links
     os.utime(labels, (labels.stat().st_atime, labels.stat().st_mtime + 100))  # the corpus re-recorded
     assert _labels_mtime(root) == labels.stat().st_mtime
+
+
+def test_a_point_is_not_scored_in_a_home_its_demonstrations_or_its_encoder_saw(tmp_path):
+    from dobbe.scaling import refuse_seen
+
+    def policy_file(name, demos, encoder):
+        prov = {"sim_scenes": [], "sim_homes": [{"task": "drawer_open", "home": h} for h in demos]}
+        if encoder is not None:
+            prov["encoder"] = {"weights": "hpr.pt", "sim_homes": [{"task": "door_open", "home": h} for h in encoder]}
+        return checkpoint.save(tmp_path / name, {"provenance": prov})
+
+    refuse_seen(policy_file("clean.pt", [0, 1], [0, 1, 2]), [1000, 1001])
+    refuse_seen(policy_file("silent.pt", [0], None), [1000])
+    with pytest.raises(ValueError, match=r"leak.pt: held-out home\(s\) \[1001\].*encoder' homes.*not zero-shot"):
+        refuse_seen(policy_file("leak.pt", [0], [5, 1001]), [1000, 1001])
+    with pytest.raises(ValueError, match=r"\[1000\].*demonstrations' homes"):
+        refuse_seen(policy_file("taught.pt", [1000], []), [1000, 1001])

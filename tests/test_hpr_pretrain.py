@@ -263,6 +263,24 @@ def test_checkpoint_and_export_load_weights_only_and_into_policy(root, tmp_path)
     assert all(torch.equal(again[k], exported["model"][k]) for k in keys)
 
 
+def test_the_encoder_file_names_the_homes_it_was_pretrained_in_or_says_nothing(tmp_path):
+    """A zero-shot score must not count a home the encoder saw: the export carries its frames' provenance."""
+    import json
+
+    seen = tmp_path / "corpus"
+    for task, home in (("drawer_open", 3), ("door_open", 0)):
+        (seen / task / f"Home{home}").mkdir(parents=True)
+        (seen / task / f"Home{home}" / "metadata.json").write_text(
+            json.dumps({"simulator": {"task": task, "home": home}})
+        )
+    model = MoCoV3(PretrainConfig().model.__class__(arch="resnet18", mlp_hidden=16, dim=8))
+    checkpoint.export_encoder(tmp_path / "e.pt", model, tiny(seen, tmp_path))
+    info = torch.load(tmp_path / "e.pt", weights_only=True)["info"]
+    assert info["provenance"]["sim_homes"] == [{"task": "door_open", "home": 0}, {"task": "drawer_open", "home": 3}]
+    checkpoint.export_encoder(tmp_path / "gone.pt", model, tiny(tmp_path / "no_such_corpus", tmp_path))
+    assert "provenance" not in torch.load(tmp_path / "gone.pt", weights_only=True)["info"]  # unknown, not "none"
+
+
 def test_momentum_update_is_the_ema():
     model = MoCoV3(PretrainConfig().model.__class__(arch="resnet18", mlp_hidden=16, dim=8))
     p_online = next(model.online.parameters())
