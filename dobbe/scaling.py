@@ -134,7 +134,11 @@ def scaling(task: str, corpus: Path, out: Path, points: list[Point], eval_homes:
     then seen at); each row also lands in ``out/rows.json``."""
     from sim.homes import refuse_eval_homes
 
-    refuse_eval_homes(range(max(p.homes for p in points)))
+    taught = range(max(p.homes for p in points))
+    refuse_eval_homes(taught)
+    if set(taught) & set(eval_homes):
+        raise ValueError(f"held-out home(s) {sorted(set(taught) & set(eval_homes))} are among the points' training "
+                         f"homes 0..{taught[-1]}: a score there is not zero-shot")  # fmt: skip
     per_demo = record_corpus(corpus, task, points, workers, size, shadows)
     rows = []
     for p in points:

@@ -114,3 +114,11 @@ def test_a_point_is_not_scored_in_a_home_its_demonstrations_or_its_encoder_saw(t
         refuse_seen(policy_file("leak.pt", [0], [5, 1001]), [1000, 1001])
     with pytest.raises(ValueError, match=r"\[1000\].*demonstrations' homes"):
         refuse_seen(policy_file("taught.pt", [1000], []), [1000, 1001])
+
+
+def test_zero_shot_refuses_held_out_homes_among_its_training_homes_before_recording(tmp_path):
+    from dobbe.scaling import scaling
+
+    with pytest.raises(ValueError, match=r"held-out home\(s\) \[3\] are among the points' training homes 0..4"):
+        scaling("drawer_open", tmp_path / "corpus", tmp_path / "out", [Point(5, 1)], [3, 1000], 1, [])
+    assert not (tmp_path / "corpus").exists()  # refused before anything was recorded
