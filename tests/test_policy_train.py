@@ -43,7 +43,7 @@ def config(root: Path, out: Path, **over) -> dict:
     from omegaconf import OmegaConf
 
     with initialize_config_dir(config_dir=str(CONFIG), version_base=None):
-        cfg = compose(config_name="cpu", overrides=[f"data.root={root}", f"out_dir={out}", "train.epochs=8",
+        cfg = compose(config_name="cpu", overrides=[f"data.root={root}", f"out_dir={out}", "train.epochs=4",
                                                     *[f"{k}={v}" for k, v in over.items()]])  # fmt: skip
     return OmegaConf.to_container(cfg, resolve=True)
 
@@ -62,7 +62,7 @@ def test_training_learns_well_below_predicting_the_mean(trained):
     assert losses[-1] < losses[0]
     assert (out / "best.pt").is_file() and (out / "last.pt").is_file()
     last = checkpoint.read(out / "last.pt")
-    assert last["epoch"] == 7 and last["axis_change"] == "landscape"  # truly the last epoch
+    assert last["epoch"] == 3 and last["axis_change"] == "landscape"  # truly the last epoch
     assert last["preprocess"]["mode"] == "squash" and last["method"] == "bc"  # every checkpoint names its view
     assert last["config"]["method"] == {"name": "bc"}
 
@@ -84,10 +84,10 @@ def test_checkpoint_reloads_to_identical_actions(trained, dataset):
 
 def test_resume_continues_from_the_last_epoch(trained, dataset, tmp_path):
     _, out = trained
-    cfg = config(dataset, tmp_path, **{"train.epochs": 9, "train.resume": str(out / "last.pt")})
+    cfg = config(dataset, tmp_path, **{"train.epochs": 5, "train.resume": str(out / "last.pt")})
     summary = train.run(cfg)
-    assert [h["epoch"] for h in summary["history"]] == list(range(1, 10))
-    assert checkpoint.read(tmp_path / "last.pt")["epoch"] == 8
+    assert [h["epoch"] for h in summary["history"]] == list(range(1, 6))
+    assert checkpoint.read(tmp_path / "last.pt")["epoch"] == 4
 
 
 # Without AVX512-BF16 or AMX, oneDNN emulates bf16 and 3 epochs take ~4 minutes on 2 cores: there the test
@@ -118,7 +118,7 @@ def test_the_chunked_policy_trains_remembers_and_knows_when_it_is_done(dataset, 
     the augmentation and a done threshold chosen on the validation demos, and loaded it acts step by step from a
     memory that reset() clears (the same frames give the same actions after a reset)."""
     cfg = config(dataset, tmp_path, method="chunk", augment="another_day",
-                 **{"train.epochs": 4, "method.history": 2, "method.chunk": 3})  # fmt: skip
+                 **{"train.epochs": 2, "method.history": 2, "method.chunk": 3})  # fmt: skip
     summary = train.run(cfg)
     assert summary["best_val_loss"] < 0.8 * summary["predict_the_mean_val_loss"], summary
     best = checkpoint.read(tmp_path / "best.pt")
