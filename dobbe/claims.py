@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .demo import DemoOptions, Stages, build_dataset, record_demos
 from .experiments import Evaluation, _variant
-from .intervals import Rate, compare
+from .intervals import Rate, compare, difference
 
 
 @dataclass(frozen=True)
@@ -91,17 +91,19 @@ def verdict(claim: Claim, rows: dict[str, dict]) -> dict:
                 for v in (claim.better, claim.worse))  # fmt: skip
         sign = compare(a, b)
         agrees = {">": "yes", "<": "no: the other way round", "~": "not told apart"}[sign]
-        out["cells"][cell] = {"better": a.text(), "worse": b.text(), "compare": sign, "agrees": agrees}
+        lo, hi = difference(a, b)
+        out["cells"][cell] = {"better": a.text(), "worse": b.text(), "compare": sign, "agrees": agrees,
+                              "difference": f"{100 * (a.rate - b.rate):+.0f} points [{100 * lo:+.0f}, {100 * hi:+.0f}]"}  # fmt: skip
     return out
 
 
 def claims_table(verdicts: list[dict]) -> str:
-    lines = ["| claim (paper) | cell | paper's winner | paper's loser | intervals | agrees? |",
-             "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines = ["| claim (paper) | cell | paper's winner | paper's loser | winner - loser [95 %] | intervals | agrees? |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for v in verdicts:
         for cell, c in v["cells"].items():
             lines.append(f"| {v['paper']} | {cell} | {v['better']}: {c['better']} | {v['worse']}: {c['worse']} | "
-                         f"{c['compare']} | {c['agrees']} |")  # fmt: skip
+                         f"{c['difference']} | {c['compare']} | {c['agrees']} |")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -67,6 +67,14 @@ def compare(a: Rate, b: Rate) -> str:
     return "~"
 
 
+def difference(a: Rate, b: Rate) -> tuple[float, float]:
+    """95 % interval for ``a.rate - b.rate`` from the two Wilson intervals (Newcombe 1998, method 10, the
+    hybrid score interval): how far apart two variants may be, where ``compare`` only says whether they are."""
+    (alo, ahi), (blo, bhi) = a.interval, b.interval
+    d = a.rate - b.rate
+    return d - math.hypot(a.rate - alo, bhi - b.rate), d + math.hypot(ahi - a.rate, b.rate - blo)
+
+
 def cluster_bootstrap(clusters: list[tuple[int, int]], draws: int = 10000, seed: int = 0,
                       level: float = 0.95) -> tuple[float, float]:  # fmt: skip
     """Percentile interval of a pooled rate over ``clusters`` of (successes, episodes), resampling whole clusters

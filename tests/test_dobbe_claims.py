@@ -31,8 +31,8 @@ def test_verdicts_follow_the_intervals():
     assert verdict(depth, reversed_rows)["cells"]["hard"]["agrees"] == "no: the other way round"
     table = claims_table([v])
     assert (
-        "| RGB-D beats RGB only | hard | bc rgb-d: 40/50 = 80 % [67, 89] | rgb only: 15/50 = 30 % [19, 44] | > | yes |"
-        in table
+        "| RGB-D beats RGB only | hard | bc rgb-d: 40/50 = 80 % [67, 89] | rgb only: 15/50 = 30 % [19, 44] | "
+        "+50 points [+31, +64] | > | yes |" in table
     )
     assert lacks([v]) and "depth adds little" in lacks([v])[0]  # not reproduced on the nominal cell
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from scipy.stats import binomtest
 
-from dobbe.intervals import Rate, compare, episodes_for_half_width, wilson
+from dobbe.intervals import Rate, compare, difference, episodes_for_half_width, wilson
 from dobbe.trials import EPISODES
 
 # (successes, n) -> Wilson 95 % bounds, from the closed form z^2/(n+z^2) at the ends and Wilson (1927) inside
@@ -69,3 +69,16 @@ def test_resampling_homes_widens_the_interval_only_when_homes_differ():
     assert cluster_bootstrap([]) == (0.0, 1.0)
     with pytest.raises(ValueError):
         cluster_bootstrap([(3, 2)])
+
+
+@pytest.mark.parametrize(("a", "b", "expected"), [
+    ((56, 70), (48, 80), (0.0524, 0.3339)),
+    ((9, 10), (3, 10), (0.1705, 0.8090)),
+    ((6, 7), (2, 7), (0.0582, 0.8062)),
+    ((5, 56), (0, 29), (-0.0381, 0.1926)),
+])  # fmt: skip
+def test_the_interval_of_a_difference_matches_newcombes_worked_examples(a, b, expected):
+    """Newcombe (1998), Statistics in Medicine 17:873-890, Table II, method 10 (score interval, hybrid)."""
+    lo, hi = difference(Rate(*a), Rate(*b))
+    assert (round(lo, 4), round(hi, 4)) == expected
+    assert difference(Rate(34, 50), Rate(34, 50))[0] < 0 < difference(Rate(34, 50), Rate(34, 50))[1]
