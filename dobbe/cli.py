@@ -336,7 +336,7 @@ def parse_homes(text: str) -> list[int]:
 
 
 def _eval_homes(args: argparse.Namespace) -> int:
-    from policy.provenance import recorded_seen_homes
+    from policy.provenance import recorded_seen_homes, seen_among
     from sim import conditions
 
     from .trials import STARTS, evaluate_homes, homes_summary, homes_table
@@ -347,10 +347,9 @@ def _eval_homes(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"dobbe eval: {e}", file=sys.stderr)
         return 2
-    for source, seen in recorded_seen_homes(args.checkpoint).items():
-        if set(seen) & set(homes):
-            print(f"dobbe eval: note: home(s) {sorted(set(seen) & set(homes))} are among the policy's {source}' "
-                  "homes: not zero-shot there", file=sys.stderr)  # fmt: skip
+    for source, overlap in seen_among(recorded_seen_homes(args.checkpoint), homes).items():
+        print(f"dobbe eval: note: home(s) {overlap} are among the policy's {source}' homes: not zero-shot there",
+              file=sys.stderr)  # fmt: skip
     t0 = time.perf_counter()
     results = evaluate_homes(args.checkpoint, args.task, homes, cells, args.episodes or STARTS, args.out,
                              rgb_size=parse_size(args.size), backend=args.backend, workers=args.workers,

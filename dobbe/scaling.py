@@ -99,13 +99,13 @@ def refuse_seen(checkpoint_path: Path, eval_homes: list[int]) -> None:
     """ValueError when a held-out home went into the policy: its demonstrations or its encoder's pretraining
     frames (``policy.provenance.seen_homes``). A score there would not be zero-shot."""
     from policy import checkpoint
-    from policy.provenance import seen_homes
+    from policy.provenance import seen_among, seen_homes
 
-    for source, homes in seen_homes(checkpoint.read(checkpoint_path)).items():
-        overlap = sorted(set(homes) & set(eval_homes))
-        if overlap:
-            raise ValueError(f"{checkpoint_path}: held-out home(s) {overlap} are among its {source}' homes: "
-                             "a score there is not zero-shot")  # fmt: skip
+    for source, overlap in seen_among(seen_homes(checkpoint.read(checkpoint_path)), eval_homes).items():
+        raise ValueError(
+            f"{checkpoint_path}: held-out home(s) {overlap} are among its {source}' homes: "
+            "a score there is not zero-shot"
+        )
 
 
 def run_point(corpus: Path, out: Path, task: str, point: Point, eval_homes: list[int], episodes: int,
@@ -136,9 +136,10 @@ def scaling(task: str, corpus: Path, out: Path, points: list[Point], eval_homes:
 
     taught = range(max(p.homes for p in points))
     refuse_eval_homes(taught)
-    if set(taught) & set(eval_homes):
-        raise ValueError(f"held-out home(s) {sorted(set(taught) & set(eval_homes))} are among the points' training "
-                         f"homes 0..{taught[-1]}: a score there is not zero-shot")  # fmt: skip
+    overlap = sorted(set(taught) & set(eval_homes))
+    if overlap:
+        raise ValueError(f"held-out home(s) {overlap} are among the points' training homes 0..{taught[-1]}: "
+                         "a score there is not zero-shot")  # fmt: skip
     per_demo = record_corpus(corpus, task, points, workers, size, shadows)
     rows = []
     for p in points:

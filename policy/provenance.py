@@ -79,6 +79,13 @@ def seen_homes(payload: dict) -> dict[str, list[int]]:
             "encoder": sorted({h["home"] for h in encoder.get("sim_homes", [])})}  # fmt: skip
 
 
+def seen_among(seen: dict[str, list[int]], homes) -> dict[str, list[int]]:
+    """Of ``seen_homes``' lists, the ``homes`` each saw (sorted), for the sources that saw any: where a score
+    in ``homes`` would not be zero-shot."""
+    wanted = set(homes)
+    return {source: sorted(wanted & set(found)) for source, found in seen.items() if wanted & set(found)}
+
+
 def recorded_scene(checkpoint_path: str | Path, task: str | None = None) -> int | None:
     """``sim_scene`` of a checkpoint file; None when it cannot be read or names no single scene."""
     from . import checkpoint

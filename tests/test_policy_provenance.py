@@ -11,7 +11,7 @@ import torch
 
 from nets.resnet import ResNetEncoder
 from policy.context import TrainContext
-from policy.provenance import of_encoder, seen_homes
+from policy.provenance import of_encoder, seen_among, seen_homes
 from policy.train import load_pretrained
 
 
@@ -38,11 +38,13 @@ def test_a_pretrained_encoders_homes_travel_into_the_policy_and_count_as_seen(tm
     fresh = ResNetEncoder("resnet18")
     prov = load_pretrained(fresh, str(path))
     assert all(torch.equal(fresh.state_dict()[k], v) for k, v in encoder.state_dict().items())
-    assert str(path) in capsys.readouterr().err  # the load report names the file, read once
+    assert str(path) in capsys.readouterr().err  # the load report names the file
     assert prov == {"weights": str(path), "sim_scenes": [], "sim_homes": info["provenance"]["sim_homes"]}
     payload = {"provenance": _context(_homes_dataset(tmp_path / "demos", "drawer_open", [0, 1]), prov).provenance()}
     assert [h["home"] for h in payload["provenance"]["sim_homes"]] == [0, 1]  # the demonstrations' own
     assert seen_homes(payload) == {"demonstrations": [0, 1], "encoder": [2, 7]}  # any task's home counts
+    assert seen_among(seen_homes(payload), [1, 7, 1000]) == {"demonstrations": [1], "encoder": [7]}
+    assert seen_among(seen_homes(payload), [1000]) == {}
 
 
 def test_an_encoder_file_that_does_not_say_is_unknown_and_a_policy_without_one_has_no_encoder_entry(tmp_path):
