@@ -19,6 +19,13 @@ Another day (each applied to a sample with probability ``another_day_p``):
   ``s``, bilinearly interpolated), which moves bright and dark areas as a lamp or a window would.
 - ``shadow``: a cast shadow; a soft-edged wedge with its apex in the frame, darkened by ``0.3 s`` to ``s``.
   Shadows come and go between days, so the policy must not lean on one.
+- ``diffuse``: an overcast day or light from many lamps, where cast shadows lighten and shading flattens; the
+  log-luminance of each pixel moves a share ``a`` in ``[0.3 s, s]`` of the way to its neighbourhood's bright
+  envelope (a max filter over about an eighth of the side, smoothed), colour kept. Taught only with shadows,
+  a policy may read them as cues (the handle's shadow on a drawer front); this takes them away again.
+- ``darkness``: the lights off or a dim room, where the colour frame is nearly black and noisy but the LiDAR,
+  its own light source, still reads; darker by ``s / 2`` to ``s`` stops, with sensor noise (std 0.02) after
+  the gain. It makes the depth carry the task when the colour cannot.
 - ``jpeg``: compression on the way from the phone; quality drawn in ``[95 - 80 s, 95]``.
 - ``shift``: the phone sitting a little differently in its mount; translation by up to ``s`` of the side.
 
@@ -72,6 +79,8 @@ class AugmentConfig:
     colour_temperature: float = 0.0
     relight: float = 0.0
     shadow: float = 0.0
+    diffuse: float = 0.0
+    darkness: float = 0.0
     jpeg: float = 0.0
     shift: float = 0.0
     depth_noise: float = 0.0
@@ -105,7 +114,8 @@ class AugmentConfig:
         return any(getattr(self, name) > 0 for name in DEPTH_OPS)
 
 
-RGB_OPS = ("exposure", "white_balance", "colour_temperature", "relight", "shadow", "jpeg", "shift")
+RGB_OPS = ("exposure", "white_balance", "colour_temperature", "relight", "shadow", "diffuse", "darkness", "jpeg",
+           "shift")  # fmt: skip
 DEPTH_OPS = ("depth_noise", "depth_dropout", "depth_far")
 ANOTHER_DAY = RGB_OPS + DEPTH_OPS
 
@@ -245,6 +255,22 @@ def shadow(x: torch.Tensor, s: float, draws: _Draws) -> torch.Tensor:
     return x * (1 - darkness * inside).unsqueeze(1).to(x)
 
 
+def diffuse(x: torch.Tensor, s: float, draws: _Draws) -> torch.Tensor:
+    size = x.shape[-1]
+    k = max(3, (size // 8) | 1)
+    luminance = _gray(x).clamp_min(1 / 255)
+    envelope = F.max_pool2d(luminance, k, stride=1, padding=k // 2)
+    envelope = F.avg_pool2d(envelope, k, stride=1, padding=k // 2, count_include_pad=False).clamp_min(luminance)
+    share = _view(draws.uniform(0.3 * s, s)).to(x)
+    return (x * (envelope / luminance) ** share).clamp(0, 1)
+
+
+def darkness(x: torch.Tensor, s: float, draws: _Draws) -> torch.Tensor:
+    gain = _view(2.0 ** -draws.uniform(s / 2, s)).to(x)
+    noise = 0.02 * draws.per_frame_normal(tuple(x.shape[1:])).to(x)
+    return (x * gain + noise).clamp(0, 1)
+
+
 def jpeg(frames: np.ndarray, chosen: np.ndarray, quality: np.ndarray) -> np.ndarray:
     """uint8 (N, S, S, 3) RGB, each chosen frame through a JPEG encode and decode at its quality."""
     out = frames.copy()
@@ -256,7 +282,7 @@ def jpeg(frames: np.ndarray, chosen: np.ndarray, quality: np.ndarray) -> np.ndar
 
 
 PHOTOMETRIC = {"exposure": exposure, "white_balance": white_balance, "colour_temperature": colour_temperature,
-               "relight": relight, "shadow": shadow}  # fmt: skip
+               "relight": relight, "shadow": shadow, "diffuse": diffuse, "darkness": darkness}  # fmt: skip
 
 
 def _rectangles(depth: torch.Tensor, draws: _Draws, count: int, side: tuple[float, float]) -> torch.Tensor:

@@ -85,6 +85,36 @@ def test_a_shadow_only_darkens_and_darkens_a_region():
     assert (shaded > 0).all() and (shaded < 1).any()  # a region, not the whole frame
 
 
+def stripe_batch(n: int = 16, bright: int = 200, dark: int = 80) -> torch.Tensor:
+    """A bright warm field with a cast shadow across it: rows 28-35 darker, colour kept."""
+    frames = torch.empty(n, 64, 64, 3, dtype=torch.uint8)
+    frames[..., 0], frames[..., 1], frames[..., 2] = bright, int(0.8 * bright), int(0.6 * bright)
+    frames[:, 28:36, :, 0], frames[:, 28:36, :, 1], frames[:, 28:36, :, 2] = dark, int(0.8 * dark), int(0.6 * dark)
+    return frames
+
+
+def test_diffuse_light_lifts_a_shadow_by_its_share_in_log_luminance_and_keeps_the_colour():
+    s = 0.6
+    out = unit(TrainAugment(PRE, only(diffuse=s), seed=0)(stripe_batch()))
+    lit, shade = out[:, :, 4:12, 20:44], out[:, :, 30:34, 20:44]  # away from the shadow; inside it
+    unchanged = torch.tensor([200, 160, 120]).view(1, 3, 1, 1).expand_as(lit) / 255
+    torch.testing.assert_close(lit, unchanged, atol=4e-3, rtol=0)  # the lit field stays as it was
+    before = np.log(80 / 200)
+    share = 1 - torch.log(shade[:, 0].mean(dim=(1, 2)) / lit[:, 0].mean(dim=(1, 2))) / before
+    assert share.min() >= 0.3 * s - 0.03 and share.max() <= s + 0.03  # a share in [0.3 s, s] of the way up
+    assert share.max() - share.min() > 0.15  # the range is used
+    torch.testing.assert_close(shade[:, 1] / shade[:, 0], torch.full_like(shade[:, 0], 0.8), atol=0.02, rtol=0)
+
+
+def test_darkness_darkens_by_its_stops_and_adds_sensor_noise():
+    s = 2.0
+    out = unit(TrainAugment(PRE, only(darkness=s), seed=0)(gray_batch(64, 200)))
+    gain = out.mean(dim=(1, 2, 3)) / (200 / 255)
+    assert gain.min() >= 2**-s - 0.01 and gain.max() <= 2 ** (-s / 2) + 0.01
+    assert gain.max() - gain.min() > 0.1  # the range is used
+    torch.testing.assert_close(out.std(dim=(1, 2, 3)), torch.full((64,), 0.02), atol=2e-3, rtol=0)
+
+
 def test_relighting_is_a_smooth_gain_field():
     out = unit(TrainAugment(PRE, only(relight=0.5), seed=0)(gray_batch(16, 120)))
     gain = out / (120 / 255)
