@@ -9,7 +9,7 @@ The paper's recipe (Dobb-E, section 3.3): a crop near the full frame, colour jit
 and blur (0.15); no flip, since actions are not mirror-symmetric. With every strength at zero and the crop
 at scale 1 the output *is* the evaluation view (tested).
 
-Another day (each applied to a sample with probability ``another_day_p``):
+Another day (each applied to a sample with probability ``another_day_p``, or its own in ``probability``):
 
 - ``exposure``: the camera's auto-exposure landing elsewhere; gain ``2**u`` with ``u`` in ``[-s, s]`` stops.
 - ``white_balance``: independent red and blue gains ``2**u``, ``u`` in ``[-s, s]``: a white balance that is off.
@@ -29,7 +29,7 @@ Another day (each applied to a sample with probability ``another_day_p``):
 - ``jpeg``: compression on the way from the phone; quality drawn in ``[95 - 80 s, 95]``.
 - ``shift``: the phone sitting a little differently in its mount; translation by up to ``s`` of the side.
 
-Depth (on the 192x256 metres, before the 4x4 patch medians; each with probability ``another_day_p``):
+Depth (on the 192x256 metres, before the 4x4 patch medians; each with its probability, as above):
 
 - ``depth_noise``: per-pixel relative noise with std ``s`` and a per-frame scale error with std ``s / 2``.
 - ``depth_dropout``: 1-3 rectangles (10-40 % of each side) read as no depth (0, as invalid pixels read),
@@ -46,7 +46,7 @@ since the light, the white balance and the mount do not change between one step 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import cv2
 import numpy as np
@@ -86,9 +86,20 @@ class AugmentConfig:
     depth_noise: float = 0.0
     depth_dropout: float = 0.0
     depth_far: float = 0.0
+    # an operation's own probability where it should differ from another_day_p: {"darkness": 0.2}
+    probability: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        self.probability = {str(k): float(v) for k, v in dict(self.probability).items()}
+        unknown = sorted(set(self.probability) - set(ANOTHER_DAY))
+        if unknown:
+            raise ValueError(f"augment.probability names no operation {unknown}; the operations are {list(ANOTHER_DAY)}")
+        for name, p in self.probability.items():
+            if not 0 <= p <= 1:
+                raise ValueError(f"augment.probability.{name} must be in [0, 1], got {p}")
         for f in fields(self):
+            if f.name == "probability":
+                continue
             value = getattr(self, f.name)
             values = value if isinstance(value, tuple | list) else (value,)
             if not all(math.isfinite(float(v)) and float(v) >= 0 for v in values):
@@ -108,6 +119,10 @@ class AugmentConfig:
     def another_day(self) -> dict[str, float]:
         """The another-day operations that are on, with their strengths (what a checkpoint records)."""
         return {name: float(getattr(self, name)) for name in ANOTHER_DAY if getattr(self, name) > 0}
+
+    def p(self, name: str) -> float:
+        """The probability that operation ``name`` is applied to a sample."""
+        return self.probability.get(name, self.another_day_p)
 
     @property
     def uses_depth_ops(self) -> bool:
@@ -182,7 +197,7 @@ def crop_and_shift(x: torch.Tensor, cfg: AugmentConfig, draws: _Draws) -> torch.
     sx, sy = (scale * aspect).clamp(max=1.0), (scale / aspect).clamp(max=1.0)
     # the crop's centre: anywhere that keeps it inside the frame, then the mount's shift on top
     cx, cy = draws.uniform(-1, 1) * (1 - sx), draws.uniform(-1, 1) * (1 - sy)
-    shifted = draws.chosen(cfg.another_day_p) & (cfg.shift > 0)
+    shifted = draws.chosen(cfg.p("shift")) & (cfg.shift > 0)
     cx = cx + torch.where(shifted, draws.uniform(-2 * cfg.shift, 2 * cfg.shift), torch.zeros(n))
     cy = cy + torch.where(shifted, draws.uniform(-2 * cfg.shift, 2 * cfg.shift), torch.zeros(n))
     if bool((sx == 1).all() and (sy == 1).all() and (cx == 0).all() and (cy == 0).all()):
@@ -349,7 +364,7 @@ class TrainAugment(torch.nn.Module):
         a = self.aug
         uint8 = model_frames(flat, size)
         if a.jpeg > 0:
-            chosen = draws.chosen(a.another_day_p).numpy()
+            chosen = draws.chosen(a.p("jpeg")).numpy()
             quality = (95 - 80 * a.jpeg * draws.uniform()).round().numpy()
             uint8 = torch.from_numpy(jpeg(uint8.cpu().numpy(), chosen, quality)).to(uint8.device)
         x = to_unit_float(uint8)
@@ -358,7 +373,7 @@ class TrainAugment(torch.nn.Module):
         for name, op in PHOTOMETRIC.items():
             strength = getattr(a, name)
             if strength > 0:
-                x = on_chosen(x, draws.chosen(a.another_day_p), op, strength, draws)
+                x = on_chosen(x, draws.chosen(a.p(name)), op, strength, draws)
         if a.grayscale_p > 0:
             x = on_chosen(x, draws.chosen(a.grayscale_p), lambda v, _: _gray(v).expand_as(v).contiguous(), draws)
         if a.blur_p > 0:
@@ -384,5 +399,5 @@ class TrainAugment(torch.nn.Module):
         for name, op in DEPTH.items():
             strength = getattr(self.aug, name)
             if strength > 0:
-                d = on_chosen(d, draws.chosen(self.aug.another_day_p), op, strength, draws)
+                d = on_chosen(d, draws.chosen(self.aug.p(name)), op, strength, draws)
         return d.reshape(*lead, *d.shape[-2:])

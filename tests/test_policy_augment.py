@@ -172,6 +172,19 @@ def test_depth_noise_has_its_relative_spread():
     assert relative.std().item() == pytest.approx(0.02, rel=0.1)
 
 
+def test_an_operation_can_have_its_own_probability():
+    base = gray_batch(200, 200)
+    never = unit(TrainAugment(PRE, only(darkness=2.0, probability={"darkness": 0.0}), seed=0)(base))
+    torch.testing.assert_close(never, torch.full_like(never, 200 / 255), atol=3e-3, rtol=0)
+    cfg = AugmentConfig(**OFF, another_day_p=1.0, darkness=2.0, exposure=0.5, probability={"darkness": 0.25})
+    dark = unit(TrainAugment(PRE, cfg, seed=0)(base)).mean(dim=(1, 2, 3)) < 0.5 * 200 / 255  # only darkness does that
+    assert 0.15 < dark.float().mean() < 0.35  # about a quarter, while exposure stays at another_day_p
+    with pytest.raises(ValueError, match="augment.probability names no operation"):
+        AugmentConfig(probability={"dark": 0.2})
+    with pytest.raises(ValueError, match="augment.probability.darkness"):
+        AugmentConfig(probability={"darkness": 1.5})
+
+
 def test_bad_settings_are_refused_by_name():
     with pytest.raises(ValueError, match="augment.shadow"):
         AugmentConfig(shadow=-0.1)
