@@ -93,7 +93,7 @@ class AugmentConfig:
         self.probability = {str(k): float(v) for k, v in dict(self.probability).items()}
         unknown = sorted(set(self.probability) - set(ANOTHER_DAY))
         if unknown:
-            raise ValueError(f"augment.probability names no operation {unknown}; the operations are {list(ANOTHER_DAY)}")
+            raise ValueError(f"augment.probability names no operation {unknown}; the operations: {list(ANOTHER_DAY)}")
         for name, p in self.probability.items():
             if not 0 <= p <= 1:
                 raise ValueError(f"augment.probability.{name} must be in [0, 1], got {p}")
