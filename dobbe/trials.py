@@ -32,9 +32,9 @@ from .intervals import Rate
 EPISODES = 50  # per cell: a 95 % Wilson half-width of 13.6 points at a 50 % rate (45 give 14.3)
 STARTS = 10  # sim.robot_env.EVAL_STARTS, cycled
 RUN_FILE = "run.json"
-# The harder default evaluation: today's recipe (dobbe demo) lands between 40 % and 80 % on it (docs/results.md),
-# so it has room above and below, unlike the nominal starts where every variant scores 10/10.
-HARDER_TASK, HARDER_CELL = "drawer_open", "lighting"
+# The harder default evaluation: today's recipe (dobbe demo) lands at 80 % on it (docs/results.md), so it has room
+# above and below, unlike the nominal starts where every variant scores 10/10 (and lighting alone, now at 98 %).
+HARDER_TASK, HARDER_CELL = "drawer_open", "another_day"
 
 
 class CellResults(dict):

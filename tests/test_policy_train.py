@@ -202,11 +202,16 @@ def test_int8_backend_is_offered_with_its_measured_error(trained, dataset):
 
 def test_bf16_backend_error_is_measured_on_the_validation_split(trained):
     from policy.quantize import quantize_checkpoint
-    from policy.runtime import precision_report
+    from policy.runtime import GRIPPER_AGREEMENT_BOUND, PRECISION_BOUND, precision_report
 
     _, out = trained
     report = quantize_checkpoint(out / "best.pt", precision="bf16")
     assert report["precision"] == "bf16" and report["samples"] > 50
-    assert 0 < max(report["max_normalized"].values()) and report["within_bound"], report
-    assert report["bf16_ms"] > 0 and report["fp32_ms"] > 0 and report["gripper_command_agreement"] >= 0.95
+    assert 0 < max(report["max_normalized"].values()) <= PRECISION_BOUND["max_normalized"], report  # close, not exact
+    assert max(report["mean_normalized"].values()) <= PRECISION_BOUND["mean_normalized"], report
+    # the verdict follows from the numbers; a 4-epoch policy may hold a sample's gripper near its threshold, where
+    # bf16 can flip the command, and then auto keeps fp32
+    agreement = report["gripper_command_agreement"]
+    assert report["within_bound"] == (agreement >= GRIPPER_AGREEMENT_BOUND) and agreement >= 0.95, report
+    assert report["bf16_ms"] > 0 and report["fp32_ms"] > 0
     assert precision_report(out / "best.pt", "bf16") == json.loads(json.dumps(report))
