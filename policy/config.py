@@ -55,6 +55,9 @@ class TrainSection:
     # (measured: 28 vs 8.7 images/s fwd+bwd on 2 cores), slower elsewhere; off keeps CPU training in float32.
     cpu_bf16: bool = False
     resume: Any = None  # path to a last.pt to continue from
+    # The encoder's learning rate as a share of lr: 1 trains every layer alike (the paper), 0 freezes the encoder
+    # (a pretrained one's features reach the head unchanged), between them it learns more slowly than the head.
+    encoder_lr_scale: float = 1.0
 
 
 @dataclass

@@ -59,6 +59,31 @@ def _schedule(optimizer, warmup_steps: int, total_steps: int):
     return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
 
 
+def parameter_groups(model: nn.Module, lr: float, encoder_lr_scale: float) -> list[dict]:
+    """Adam's parameter groups: the encoder (``model.encoder``) at ``lr * encoder_lr_scale``, the rest at ``lr``.
+    At 0 the encoder is frozen: left out of the optimizer, without gradients (``hold_frozen`` keeps its batch
+    statistics too), so a pretrained encoder's features reach the head unchanged."""
+    if not (math.isfinite(encoder_lr_scale) and encoder_lr_scale >= 0):
+        raise ValueError(f"train.encoder_lr_scale={encoder_lr_scale}: want a finite number >= 0")
+    named = list(model.named_parameters())
+    encoder = [p for n, p in named if n.startswith("encoder.")]
+    if encoder_lr_scale != 1 and not encoder:
+        raise ValueError(f"train.encoder_lr_scale={encoder_lr_scale}: {type(model).__name__} has no encoder")
+    rest = [p for n, p in named if not n.startswith("encoder.")]
+    if encoder_lr_scale == 0:
+        for p in encoder:
+            p.requires_grad_(False)
+        return [{"params": rest, "lr": lr}]
+    groups = [{"params": rest, "lr": lr}]
+    return groups + [{"params": encoder, "lr": lr * encoder_lr_scale}] if encoder else groups
+
+
+def hold_frozen(model: nn.Module, encoder_lr_scale: float) -> None:
+    """After ``model.train()``: a frozen encoder stays in eval mode, its batch-norm statistics unchanged."""
+    if encoder_lr_scale == 0:
+        model.encoder.eval()
+
+
 def rng_state() -> dict:
     """RNG states as tensors and numbers, so checkpoints load with ``weights_only=True``."""
     name, keys, pos, has_gauss, cached = np.random.get_state()
@@ -169,7 +194,9 @@ class TrainContext:
         augment = TrainAugment(self.pre, AugmentConfig.from_dict(cfg.get("augment"))).to(device)
         train_loader = self.loader(self.train_ds, shuffle=True, drop_last=len(self.train_ds) > bs)
         epochs = int(tcfg["epochs"])
-        optimizer = torch.optim.Adam(model.parameters(), lr=float(tcfg["lr"]), weight_decay=float(tcfg["weight_decay"]))
+        encoder_lr_scale = float(tcfg.get("encoder_lr_scale", 1.0))
+        optimizer = torch.optim.Adam(parameter_groups(model, float(tcfg["lr"]), encoder_lr_scale),
+                                     weight_decay=float(tcfg["weight_decay"]))  # fmt: skip
         steps = epochs * max(1, len(train_loader))
         scheduler = _schedule(optimizer, int(tcfg["warmup_epochs"]) * max(1, len(train_loader)), steps)
         use_amp = bool(tcfg["amp"]) and device.type == "cuda"
@@ -188,6 +215,7 @@ class TrainContext:
         baseline = None
         for epoch in range(start_epoch, epochs):
             model.train()
+            hold_frozen(model, encoder_lr_scale)
             losses = []
             bar = progress_bar(
                 self.batches(train_loader),

@@ -103,6 +103,36 @@ def test_cpu_bf16_autocast_trains_too(dataset, tmp_path):
     assert all(w.dtype != torch.bfloat16 for w in weights.values())  # autocast: the weights stay float32
 
 
+def test_a_frozen_encoder_reaches_the_head_unchanged(trained, dataset, tmp_path):
+    """``train.encoder_lr_scale=0`` with an encoder file: every encoder tensor (weights and batch-norm
+    statistics) leaves training as it came, while the head still learns below predicting the mean."""
+    _, out = trained
+    model = checkpoint.read(out / "best.pt")["model"]
+    encoder = {k.removeprefix("encoder."): v for k, v in model.items() if k.startswith("encoder.")}
+    torch.save({"model": encoder}, tmp_path / "encoder.pt")
+    summary = train.run(config(dataset, tmp_path / "run", **{"train.epochs": 2, "train.encoder_lr_scale": 0,
+                                                              "model.encoder_weights": str(tmp_path / "encoder.pt")}))  # fmt: skip
+    assert summary["best_val_loss"] < 0.8 * summary["predict_the_mean_val_loss"], summary
+    after = checkpoint.read(tmp_path / "run" / "last.pt")["model"]
+    for key, value in encoder.items():
+        torch.testing.assert_close(after[f"encoder.{key}"], value, rtol=0, atol=0, msg=key)
+    assert not torch.equal(after["fc2.weight"], model["fc2.weight"])
+
+
+def test_the_encoder_learns_at_its_own_share_of_the_rate():
+    from policy.context import parameter_groups
+    from policy.registry import kind_for
+
+    model = kind_for("bc").build({"encoder": "small_cnn", "use_depth": True})
+    encoder = {id(p) for p in model.encoder.parameters()}
+    head, enc = parameter_groups(model, 1e-3, 0.1)
+    assert enc["lr"] == pytest.approx(1e-4) and head["lr"] == 1e-3
+    assert {id(p) for p in enc["params"]} == encoder and not encoder & {id(p) for p in head["params"]}
+    assert len(parameter_groups(model, 1e-3, 1.0)) == 2  # the same split at 1: one schedule, two groups
+    with pytest.raises(ValueError, match="encoder_lr_scale"):
+        parameter_groups(model, 1e-3, -0.5)
+
+
 def test_vinn_fits_and_acts(dataset, tmp_path):
     summary = train.run(config(dataset, tmp_path, method="vinn", **{"train.epochs": 1, "method.k": 3}))
     assert summary["bank"] > 400
