@@ -75,6 +75,32 @@ def difference(a: Rate, b: Rate) -> tuple[float, float]:
     return d - math.hypot(a.rate - alo, bhi - b.rate), d + math.hypot(ahi - a.rate, b.rate - blo)
 
 
+def _cluster_counts(clusters: list[tuple[int, int]]):
+    """(successes, episodes) arrays of ``clusters``; ValueError unless 0 <= successes <= episodes > 0 in each."""
+    import numpy as np
+
+    k = np.array([c[0] for c in clusters], dtype=np.float64)
+    n = np.array([c[1] for c in clusters], dtype=np.float64)
+    if (n <= 0).any() or (k < 0).any() or (k > n).any():
+        raise ValueError(f"need 0 <= successes <= episodes > 0 in every cluster, got {clusters}")
+    return k, n
+
+
+def _resampled(count: int, draws: int, seed: int):
+    """``draws`` rows of ``count`` cluster indices drawn with replacement."""
+    import numpy as np
+
+    return np.random.default_rng(seed).integers(count, size=(draws, count))
+
+
+def _percentiles(values, level: float) -> tuple[float, float]:
+    import numpy as np
+
+    tail = (1 - level) / 2
+    lo, hi = np.quantile(values, [tail, 1 - tail])
+    return float(lo), float(hi)
+
+
 def cluster_bootstrap(clusters: list[tuple[int, int]], draws: int = 10000, seed: int = 0,
                       level: float = 0.95) -> tuple[float, float]:  # fmt: skip
     """Percentile interval of a pooled rate over ``clusters`` of (successes, episodes), resampling whole clusters
@@ -82,14 +108,19 @@ def cluster_bootstrap(clusters: list[tuple[int, int]], draws: int = 10000, seed:
     every episode as independent) is too narrow when homes differ. ``(0, 1)`` without clusters."""
     if not clusters:
         return 0.0, 1.0
-    import numpy as np
+    k, n = _cluster_counts(clusters)
+    pick = _resampled(len(clusters), draws, seed)
+    return _percentiles(k[pick].sum(axis=1) / n[pick].sum(axis=1), level)
 
-    k = np.array([c[0] for c in clusters], dtype=np.float64)
-    n = np.array([c[1] for c in clusters], dtype=np.float64)
-    if (n <= 0).any() or (k < 0).any() or (k > n).any():
-        raise ValueError(f"need 0 <= successes <= episodes > 0 in every cluster, got {clusters}")
-    pick = np.random.default_rng(seed).integers(len(clusters), size=(draws, len(clusters)))
-    pooled = k[pick].sum(axis=1) / n[pick].sum(axis=1)
-    tail = (1 - level) / 2
-    lo, hi = np.quantile(pooled, [tail, 1 - tail])
-    return float(lo), float(hi)
+
+def paired_cluster_difference(a: list[tuple[int, int]], b: list[tuple[int, int]], draws: int = 10000,
+                              seed: int = 0, level: float = 0.95) -> tuple[float, float]:  # fmt: skip
+    """Percentile interval of pooled rate ``a`` minus pooled rate ``b``, two variants scored in the same clusters
+    (``a[i]`` and ``b[i]`` in home ``i``): each draw resamples the homes once for both, so what makes a home easy
+    or hard for both cancels, and a difference carried by one home shows as the wide interval it is."""
+    if len(a) != len(b) or not a:
+        raise ValueError(f"need the same clusters for both variants, got {len(a)} and {len(b)}")
+    (ka, na), (kb, nb) = _cluster_counts(a), _cluster_counts(b)
+    pick = _resampled(len(a), draws, seed)
+    return _percentiles(ka[pick].sum(axis=1) / na[pick].sum(axis=1) - kb[pick].sum(axis=1) / nb[pick].sum(axis=1),
+                        level)  # fmt: skip

@@ -71,6 +71,23 @@ def test_resampling_homes_widens_the_interval_only_when_homes_differ():
         cluster_bootstrap([(3, 2)])
 
 
+def test_a_paired_difference_over_homes_cancels_what_homes_share_and_shows_one_home_carrying_it():
+    from dobbe.intervals import cluster_bootstrap, paired_cluster_difference
+
+    hard_and_easy = [(10, 10), (0, 10), (10, 10), (0, 10), (10, 10)]
+    one_better = [(10, 10), (1, 10), (10, 10), (1, 10), (10, 10)]  # one more success in each hard home
+    lo, hi = paired_cluster_difference(one_better, hard_and_easy)
+    alone_lo, alone_hi = cluster_bootstrap(hard_and_easy)
+    assert alone_hi - alone_lo > 0.6  # each variant alone: the homes' own spread (0 % or 100 %)
+    assert 0 <= lo <= hi <= 0.1  # paired it cancels: at most 5 hard homes drawn, +1 success each (5/50)
+    assert paired_cluster_difference(hard_and_easy, hard_and_easy) == (0.0, 0.0)
+    carried = [(10, 10), (0, 10), (0, 10), (0, 10), (0, 10)]  # +20 points pooled, all of it from one home
+    lo, hi = paired_cluster_difference(carried, [(0, 10)] * 5)
+    assert lo == 0.0 and hi >= 0.4  # P(that home never drawn in 5) = 0.8^5 = 33 %: zero sits inside
+    with pytest.raises(ValueError, match="same clusters"):
+        paired_cluster_difference(carried, carried[:4])
+
+
 @pytest.mark.parametrize(("a", "b", "expected"), [
     ((56, 70), (48, 80), (0.0524, 0.3339)),
     ((9, 10), (3, 10), (0.1705, 0.8090)),
