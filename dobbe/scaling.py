@@ -148,13 +148,33 @@ def scaling(task: str, corpus: Path, out: Path, points: list[Point], eval_homes:
     return rows
 
 
+def _per_home(row: dict) -> dict[str, tuple[int, int]]:
+    return {h: (r["successes"], r["episodes"]) for h, r in row["zero_shot"].get("per_home", {}).items()}
+
+
+def versus_first(first: dict, row: dict) -> str:
+    """``row``'s rate minus the first point's in points, with the 95 % interval that resamples the held-out homes
+    both were scored in (``paired_cluster_difference``); a dash for the first row or unlike homes."""
+    from .intervals import paired_cluster_difference
+
+    a, b = _per_home(row), _per_home(first)
+    if row is first or not a or sorted(a) != sorted(b):
+        return "-"
+    homes = sorted(a)
+    lo, hi = paired_cluster_difference([a[h] for h in homes], [b[h] for h in homes])
+    diff = row["zero_shot"]["success_rate"] - first["zero_shot"]["success_rate"]
+    return f"{100 * diff:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]"
+
+
 def scaling_table(rows: list[dict]) -> str:
-    lines = ["| homes x demos | demos | zero-shot success | 95 % Wilson | 95 % over homes | record (s) | train (s) | "
-             "eval (s) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines = ["| homes x demos | demos | zero-shot success | 95 % Wilson | 95 % over homes | vs the first point, paired "
+             "over homes | record (s) | train (s) | eval (s) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for r in rows:
         z = r["zero_shot"]
         (wlo, whi), (blo, bhi) = z["wilson95"], z["homes_bootstrap95"]
         lines.append(f"| {r['point']} | {r['demos']} | {z['successes']}/{z['episodes']} = {100 * z['success_rate']:.0f} % "
                      f"| [{100 * wlo:.0f}, {100 * whi:.0f}] | [{100 * blo:.0f}, {100 * bhi:.0f}] | "
+                     f"{versus_first(rows[0], r)} | "
                      f"{r['record_seconds']:.0f} | {r['train_seconds']:.0f} | {r['eval_seconds']:.0f} |")  # fmt: skip
     return "\n".join(lines)

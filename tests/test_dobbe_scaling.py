@@ -59,8 +59,28 @@ def test_the_table_gives_each_point_its_rate_both_intervals_and_costs():
     row = {"point": "20x2", "demos": 40, "zero_shot": zero, "record_seconds": 612.4, "train_seconds": 420.0,
            "eval_seconds": 180.2}  # fmt: skip
     assert (
-        scaling_table([row]).splitlines()[-1] == "| 20x2 | 40 | 31/50 = 62 % | [48, 74] | [40, 80] | 612 | 420 | 180 |"
+        scaling_table([row]).splitlines()[-1]
+        == "| 20x2 | 40 | 31/50 = 62 % | [48, 74] | [40, 80] | - | 612 | 420 | 180 |"
     )
+
+
+def test_each_later_point_is_compared_with_the_first_over_the_homes_both_were_scored_in():
+    def row(point: str, per_home: list[int]) -> dict:
+        k = sum(per_home)
+        zero = {"successes": k, "episodes": 50, "success_rate": k / 50, "wilson95": [0.0, 1.0],
+                "homes_bootstrap95": [0.0, 1.0],
+                "per_home": {str(1000 + i): {"successes": s, "episodes": 10} for i, s in enumerate(per_home)}}  # fmt: skip
+        return {"point": point, "demos": 40, "zero_shot": zero, "record_seconds": 1, "train_seconds": 1,
+                "eval_seconds": 1}  # fmt: skip
+
+    first, better, carried = row("1x40", [0, 2, 4, 6, 8]), row("5x8", [1, 3, 5, 7, 9]), row("40x1", [10, 10, 0, 0, 0])
+    lines = scaling_table([first, better, carried]).splitlines()
+    assert lines[2].split(" | ")[5] == "-"
+    assert lines[3].split(" | ")[5] == "+10 [+10, +10]"  # one more success in every home: no spread to resample
+    assert lines[4].split(" | ")[5] == "+0 [-64, +64]"  # the same 20/50 from two homes: wide both ways
+    other_homes = row("2x20", [1, 3, 5, 7, 9])
+    other_homes["zero_shot"]["per_home"] = {"1005": {"successes": 25, "episodes": 50}}
+    assert scaling_table([first, other_homes]).splitlines()[3].split(" | ")[5] == "-"
 
 
 @pytest.mark.slow
