@@ -65,17 +65,18 @@ def parameter_groups(model: nn.Module, lr: float, encoder_lr_scale: float) -> li
     statistics too), so a pretrained encoder's features reach the head unchanged."""
     if not (math.isfinite(encoder_lr_scale) and encoder_lr_scale >= 0):
         raise ValueError(f"train.encoder_lr_scale={encoder_lr_scale}: want a finite number >= 0")
+    if encoder_lr_scale == 1:  # one group, as every checkpoint's optimizer state before the share existed
+        return [{"params": list(model.parameters()), "lr": lr}]
     named = list(model.named_parameters())
     encoder = [p for n, p in named if n.startswith("encoder.")]
-    if encoder_lr_scale != 1 and not encoder:
+    if not encoder:
         raise ValueError(f"train.encoder_lr_scale={encoder_lr_scale}: {type(model).__name__} has no encoder")
-    rest = [p for n, p in named if not n.startswith("encoder.")]
+    rest = [{"params": [p for n, p in named if not n.startswith("encoder.")], "lr": lr}]
     if encoder_lr_scale == 0:
         for p in encoder:
             p.requires_grad_(False)
-        return [{"params": rest, "lr": lr}]
-    groups = [{"params": rest, "lr": lr}]
-    return groups + [{"params": encoder, "lr": lr * encoder_lr_scale}] if encoder else groups
+        return rest
+    return rest + [{"params": encoder, "lr": lr * encoder_lr_scale}]
 
 
 def hold_frozen(model: nn.Module, encoder_lr_scale: float) -> None:

@@ -128,7 +128,8 @@ def test_the_encoder_learns_at_its_own_share_of_the_rate():
     head, enc = parameter_groups(model, 1e-3, 0.1)
     assert enc["lr"] == pytest.approx(1e-4) and head["lr"] == 1e-3
     assert {id(p) for p in enc["params"]} == encoder and not encoder & {id(p) for p in head["params"]}
-    assert len(parameter_groups(model, 1e-3, 1.0)) == 2  # the same split at 1: one schedule, two groups
+    (whole,) = parameter_groups(model, 1e-3, 1.0)  # at 1 one group: earlier checkpoints' optimizers still resume
+    assert len(whole["params"]) == len(list(model.parameters()))
     with pytest.raises(ValueError, match="encoder_lr_scale"):
         parameter_groups(model, 1e-3, -0.5)
 
