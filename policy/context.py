@@ -65,7 +65,7 @@ def parameter_groups(model: nn.Module, lr: float, encoder_lr_scale: float) -> li
     statistics too), so a pretrained encoder's features reach the head unchanged."""
     if not (math.isfinite(encoder_lr_scale) and encoder_lr_scale >= 0):
         raise ValueError(f"train.encoder_lr_scale={encoder_lr_scale}: want a finite number >= 0")
-    if encoder_lr_scale == 1:  # one group, as every checkpoint's optimizer state before the share existed
+    if encoder_lr_scale == 1:  # one group: a resumed last.pt must find the groups its optimizer state was saved with
         return [{"params": list(model.parameters()), "lr": lr}]
     named = list(model.named_parameters())
     encoder = [p for n, p in named if n.startswith("encoder.")]
