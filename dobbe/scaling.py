@@ -131,7 +131,7 @@ def scaling(task: str, corpus: Path, out: Path, points: list[Point], eval_homes:
             overrides: list[str], workers: int = 0, size: tuple[int, int] = (640, 480),
             shadows: bool = True) -> list[dict]:  # fmt: skip
     """Every point's row (``run_point``), the corpus recorded first (at the camera ``size`` the held-out homes are
-    then seen at); each row also lands in ``out/rows.json``."""
+    then seen at); each row also lands in ``out/rows.json`` (``save_rows``)."""
     from sim.homes import refuse_eval_homes
 
     taught = range(max(p.homes for p in points))
@@ -144,7 +144,19 @@ def scaling(task: str, corpus: Path, out: Path, points: list[Point], eval_homes:
     rows = []
     for p in points:
         rows.append(run_point(corpus, out, task, p, eval_homes, episodes, overrides, per_demo, workers, size))
-        (out / "rows.json").write_text(json.dumps(rows, indent=1))
+        save_rows(out / "rows.json", rows[-1])
+    return rows
+
+
+def save_rows(path: Path, row: dict) -> list[dict]:
+    """``row`` into the rows file at ``path``, in place of an earlier row of its point: a later invocation with
+    other points adds to the file rather than replacing it. Written through a temporary file, so a kill leaves
+    the earlier file whole."""
+    rows = json.loads(path.read_text()) if path.is_file() else []
+    rows = [r for r in rows if r["point"] != row["point"]] + [row]
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(rows, indent=1))
+    tmp.replace(path)
     return rows
 
 

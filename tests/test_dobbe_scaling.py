@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from dobbe.homes import ENV, home_name
-from dobbe.scaling import Point, demos_needed, scaling_table, subset
+from dobbe.scaling import Point, demos_needed, save_rows, scaling_table, subset
 from policy import checkpoint
 from policy.data import DataConfig, discover
 from policy.provenance import of_dataset
@@ -142,3 +142,15 @@ def test_zero_shot_refuses_held_out_homes_among_its_training_homes_before_record
     with pytest.raises(ValueError, match=r"held-out home\(s\) \[3\] are among the points' training homes 0..4"):
         scaling("drawer_open", tmp_path / "corpus", tmp_path / "out", [Point(5, 1)], [3, 1000], 1, [])
     assert not (tmp_path / "corpus").exists()  # refused before anything was recorded
+
+
+def test_rows_of_a_later_run_join_the_file_and_replace_only_their_own_point(tmp_path):
+    import json
+
+    path = tmp_path / "rows.json"
+    save_rows(path, {"point": "5x24", "zero_shot": 26})
+    save_rows(path, {"point": "10x12", "zero_shot": 16})
+    assert save_rows(path, {"point": "5x24", "zero_shot": 27}) == [{"point": "10x12", "zero_shot": 16},
+                                                                  {"point": "5x24", "zero_shot": 27}]  # fmt: skip
+    assert json.loads(path.read_text())[-1] == {"point": "5x24", "zero_shot": 27}
+    assert not list(tmp_path.glob("*.tmp"))
