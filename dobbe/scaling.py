@@ -150,13 +150,13 @@ def scaling(task: str, corpus: Path, out: Path, points: list[Point], eval_homes:
 
 def save_rows(path: Path, row: dict) -> list[dict]:
     """``row`` into the rows file at ``path``, in place of an earlier row of its point: a later invocation with
-    other points adds to the file rather than replacing it. Written through a temporary file, so a kill leaves
-    the earlier file whole."""
+    other points adds to the file rather than replacing it. Written atomically, so a kill leaves the earlier file
+    whole."""
+    from stick_data.atomic import write_bytes_atomic
+
     rows = json.loads(path.read_text()) if path.is_file() else []
     rows = [r for r in rows if r["point"] != row["point"]] + [row]
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(rows, indent=1))
-    tmp.replace(path)
+    write_bytes_atomic(path, json.dumps(rows, indent=1).encode())
     return rows
 
 

@@ -153,4 +153,4 @@ def test_rows_of_a_later_run_join_the_file_and_replace_only_their_own_point(tmp_
     assert save_rows(path, {"point": "5x24", "zero_shot": 27}) == [{"point": "10x12", "zero_shot": 16},
                                                                   {"point": "5x24", "zero_shot": 27}]  # fmt: skip
     assert json.loads(path.read_text())[-1] == {"point": "5x24", "zero_shot": 27}
-    assert not list(tmp_path.glob("*.tmp"))
+    assert [p.name for p in tmp_path.iterdir()] == ["rows.json"]  # no temporary file left beside it
