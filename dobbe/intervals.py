@@ -93,6 +93,11 @@ def _resampled(count: int, draws: int, seed: int):
     return np.random.default_rng(seed).integers(count, size=(draws, count))
 
 
+def _pooled(k, n, pick):
+    """Each draw's pooled rate: successes over episodes of the clusters ``pick`` chose."""
+    return k[pick].sum(axis=1) / n[pick].sum(axis=1)
+
+
 def _percentiles(values, level: float) -> tuple[float, float]:
     import numpy as np
 
@@ -110,7 +115,7 @@ def cluster_bootstrap(clusters: list[tuple[int, int]], draws: int = 10000, seed:
         return 0.0, 1.0
     k, n = _cluster_counts(clusters)
     pick = _resampled(len(clusters), draws, seed)
-    return _percentiles(k[pick].sum(axis=1) / n[pick].sum(axis=1), level)
+    return _percentiles(_pooled(k, n, pick), level)
 
 
 def paired_cluster_difference(a: list[tuple[int, int]], b: list[tuple[int, int]], draws: int = 10000,
@@ -122,5 +127,4 @@ def paired_cluster_difference(a: list[tuple[int, int]], b: list[tuple[int, int]]
         raise ValueError(f"need the same clusters for both variants, got {len(a)} and {len(b)}")
     (ka, na), (kb, nb) = _cluster_counts(a), _cluster_counts(b)
     pick = _resampled(len(a), draws, seed)
-    return _percentiles(ka[pick].sum(axis=1) / na[pick].sum(axis=1) - kb[pick].sum(axis=1) / nb[pick].sum(axis=1),
-                        level)  # fmt: skip
+    return _percentiles(_pooled(ka, na, pick) - _pooled(kb, nb, pick), level)
